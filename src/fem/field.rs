@@ -1,0 +1,172 @@
+//! Discontinuous Galerkin fields: `DG P_k` with `components` values per node, stored
+//! `values[(c * n + i) * components + comp]` (cell-major, then node, then component).
+
+use super::{CellTables, LagrangeTriangle, MAX_BASIS};
+use crate::mesh::Mesh;
+use rayon::prelude::*;
+
+/// A `[DG P_k]^components` field on a mesh.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DgField {
+    /// Polynomial degree.
+    pub degree: usize,
+    /// Values per node (1 scalar, 2 vector).
+    pub components: usize,
+    /// Nodes per cell.
+    pub nodes_per_cell: usize,
+    /// Nodal values.
+    pub values: Vec<f64>,
+}
+
+impl DgField {
+    /// The zero field.
+    pub fn zeros(num_cells: usize, degree: usize, components: usize) -> Self {
+        let n = super::dim_pk(degree);
+        DgField {
+            degree,
+            components,
+            nodes_per_cell: n,
+            values: vec![0.0; num_cells * n * components],
+        }
+    }
+
+    /// Nodal interpolant of `f` (which writes `components` values for a point).
+    pub fn interpolate<F>(mesh: &Mesh, basis: &LagrangeTriangle, components: usize, f: F) -> Self
+    where
+        F: Fn([f64; 2], &mut [f64]) + Sync,
+    {
+        let n = basis.dim();
+        let mut field = DgField::zeros(mesh.num_cells(), basis.degree, components);
+        field
+            .values
+            .par_chunks_mut(n * components)
+            .enumerate()
+            .for_each(|(c, vals)| {
+                let g = mesh.cell_geometry(c);
+                for (i, xi) in basis.nodes.iter().enumerate() {
+                    f(
+                        g.to_physical(*xi),
+                        &mut vals[i * components..(i + 1) * components],
+                    );
+                }
+            });
+        field
+    }
+
+    /// Nodal values of cell `c` (`nodes_per_cell × components`).
+    #[inline]
+    pub fn cell(&self, c: usize) -> &[f64] {
+        let s = self.nodes_per_cell * self.components;
+        &self.values[c * s..(c + 1) * s]
+    }
+    /// Mutable nodal values of cell `c`.
+    #[inline]
+    pub fn cell_mut(&mut self, c: usize) -> &mut [f64] {
+        let s = self.nodes_per_cell * self.components;
+        &mut self.values[c * s..(c + 1) * s]
+    }
+
+    /// Value of component `comp` at a point given by its reference coordinates in cell `c`.
+    #[inline]
+    pub fn eval_reference(
+        &self,
+        basis: &LagrangeTriangle,
+        c: usize,
+        xi: [f64; 2],
+        out: &mut [f64],
+    ) {
+        let mut phi = [0.0; MAX_BASIS];
+        basis.eval_into(xi, &mut phi);
+        let vals = self.cell(c);
+        let nc = self.components;
+        out[..nc].iter_mut().for_each(|o| *o = 0.0);
+        for i in 0..self.nodes_per_cell {
+            for comp in 0..nc {
+                out[comp] += phi[i] * vals[i * nc + comp];
+            }
+        }
+    }
+
+    /// Value at physical point `x` using the polynomial of host cell `c` (algorithm.md §4).
+    #[inline]
+    pub fn eval(&self, mesh: &Mesh, basis: &LagrangeTriangle, c: usize, x: [f64; 2], out: &mut [f64]) {
+        let xi = mesh.cell_geometry(c).to_reference(x);
+        self.eval_reference(basis, c, xi, out);
+    }
+
+    /// `∫_Ω` of each component (up to 2), with a rule exact for the field.
+    pub fn integral(&self, mesh: &Mesh, tables: &CellTables) -> [f64; 2] {
+        let n = self.nodes_per_cell;
+        let nc = self.components;
+        (0..mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let g = mesh.cell_geometry(c);
+                let v = self.cell(c);
+                let mut s = [0.0; 2];
+                for q in 0..tables.num_points() {
+                    let w = tables.weight(q, g);
+                    let phi = tables.phi_at(q);
+                    for i in 0..n {
+                        for comp in 0..nc.min(2) {
+                            s[comp] += w * phi[i] * v[i * nc + comp];
+                        }
+                    }
+                }
+                s
+            })
+            .reduce(|| [0.0; 2], |a, b| [a[0] + b[0], a[1] + b[1]])
+    }
+
+    /// `‖u_h − u‖_{L²(Ω)}` summed over components, against an exact function, using `tables`
+    /// (pick a rule of degree ≥ 2k + 6 for a smooth `u`).
+    pub fn l2_error<F>(&self, mesh: &Mesh, tables: &CellTables, exact: F) -> f64
+    where
+        F: Fn([f64; 2], &mut [f64]) + Sync,
+    {
+        let n = self.nodes_per_cell;
+        let nc = self.components;
+        (0..mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let g = mesh.cell_geometry(c);
+                let v = self.cell(c);
+                let mut s = 0.0;
+                let mut ex = [0.0; 4];
+                for q in 0..tables.num_points() {
+                    let x = g.to_physical(tables.rule.points[q]);
+                    exact(x, &mut ex[..nc]);
+                    let phi = tables.phi_at(q);
+                    for comp in 0..nc {
+                        let mut uh = 0.0;
+                        for i in 0..n {
+                            uh += phi[i] * v[i * nc + comp];
+                        }
+                        s += tables.weight(q, g) * (uh - ex[comp]).powi(2);
+                    }
+                }
+                s
+            })
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    /// Smallest and largest nodal value over all dofs (component 0).
+    pub fn min_max(&self) -> (f64, f64) {
+        self.values
+            .iter()
+            .step_by(self.components)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
+            })
+    }
+
+    /// Whether every value is finite; returns the first cell with a non-finite value.
+    pub fn first_non_finite_cell(&self) -> Option<usize> {
+        let s = self.nodes_per_cell * self.components;
+        self.values
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|i| i / s)
+    }
+}

@@ -1,0 +1,14 @@
+//! Finite-element building blocks on triangles: quadrature, Lagrange bases, tabulation on cells
+//! and facets, trace (facet) spaces and discontinuous fields (algorithm.md §3, §4, §12).
+
+pub mod basis;
+pub mod field;
+pub mod quadrature;
+pub mod tables;
+pub mod trace;
+
+pub use basis::{dim_pk, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
+pub use field::DgField;
+pub use quadrature::{gauss_legendre, IntervalRule, TriangleRule};
+pub use tables::{CellTables, FacetTables};
+pub use trace::{TraceKind, TraceSpace};

@@ -1,0 +1,145 @@
+//! Gauss quadrature on the unit interval and on the reference triangle (0,0),(1,0),(0,1).
+//!
+//! Triangle rules are collapsed (Duffy) tensor Gauss–Legendre rules: exact for every polynomial
+//! of total degree `≤ degree`, for any degree.
+
+/// Gauss–Legendre rule with `n` points on `[0, 1]` (weights sum to 1); exact to degree `2n − 1`.
+pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+    assert!(n >= 1);
+    let mut x = vec![0.0; n];
+    let mut w = vec![0.0; n];
+    for i in 0..n {
+        // Newton on P_n from the Chebyshev-like initial guess
+        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
+        let mut dp = 1.0;
+        for _ in 0..100 {
+            let (mut p0, mut p1) = (1.0, z);
+            for k in 2..=n {
+                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
+                p0 = p1;
+                p1 = p2;
+            }
+            let pn = if n == 1 { z } else { p1 };
+            let pm = if n == 1 { 1.0 } else { p0 };
+            dp = n as f64 * (z * pn - pm) / (z * z - 1.0);
+            let dz = pn / dp;
+            z -= dz;
+            if dz.abs() < 1e-16 {
+                break;
+            }
+        }
+        x[i] = 0.5 * (1.0 - z);
+        w[i] = 1.0 / ((1.0 - z * z) * dp * dp);
+    }
+    (x, w)
+}
+
+/// Quadrature on `[0, 1]`.
+#[derive(Clone, Debug)]
+pub struct IntervalRule {
+    /// Points in `[0, 1]`.
+    pub points: Vec<f64>,
+    /// Weights (sum 1).
+    pub weights: Vec<f64>,
+}
+
+impl IntervalRule {
+    /// Rule exact for polynomials of degree `≤ degree`.
+    pub fn new(degree: usize) -> Self {
+        let (points, weights) = gauss_legendre(degree / 2 + 1);
+        IntervalRule { points, weights }
+    }
+}
+
+/// Quadrature on the reference triangle (weights sum to 1/2).
+#[derive(Clone, Debug)]
+pub struct TriangleRule {
+    /// Reference points.
+    pub points: Vec<[f64; 2]>,
+    /// Weights (sum 1/2).
+    pub weights: Vec<f64>,
+    /// Degree of exactness.
+    pub degree: usize,
+}
+
+impl TriangleRule {
+    /// Rule exact for polynomials of total degree `≤ degree`.
+    pub fn new(degree: usize) -> Self {
+        // x = u, y = (1-u) v, dx dy = (1-u) du dv: degree+1 in u, degree in v.
+        let (pu, wu) = gauss_legendre((degree + 3) / 2);
+        let (pv, wv) = gauss_legendre((degree + 2) / 2);
+        let mut points = Vec::with_capacity(pu.len() * pv.len());
+        let mut weights = Vec::with_capacity(pu.len() * pv.len());
+        for (u, a) in pu.iter().zip(&wu) {
+            for (v, b) in pv.iter().zip(&wv) {
+                points.push([*u, (1.0 - u) * v]);
+                weights.push(a * b * (1.0 - u));
+            }
+        }
+        TriangleRule {
+            points,
+            weights,
+            degree,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn factorial(n: usize) -> f64 {
+        (1..=n).map(|i| i as f64).product()
+    }
+
+    #[test]
+    fn interval_exact_per_degree() {
+        for degree in 0..=20 {
+            let r = IntervalRule::new(degree);
+            for p in 0..=degree {
+                let q: f64 = r
+                    .points
+                    .iter()
+                    .zip(&r.weights)
+                    .map(|(x, w)| w * x.powi(p as i32))
+                    .sum();
+                assert!((q - 1.0 / (p + 1) as f64).abs() < 1e-14, "deg {degree} p {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn triangle_exact_per_degree() {
+        // ∫_T x^a y^b = a! b! / (a+b+2)!
+        for degree in 0..=14 {
+            let r = TriangleRule::new(degree);
+            for a in 0..=degree {
+                for b in 0..=(degree - a) {
+                    let q: f64 = r
+                        .points
+                        .iter()
+                        .zip(&r.weights)
+                        .map(|(x, w)| w * x[0].powi(a as i32) * x[1].powi(b as i32))
+                        .sum();
+                    let exact = factorial(a) * factorial(b) / factorial(a + b + 2);
+                    assert!((q - exact).abs() < 1e-15, "deg {degree} x^{a} y^{b}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn triangle_rule_is_not_exact_beyond_degree() {
+        // the test above can fail: a rule of degree d misses some monomial of degree d+2
+        let r = TriangleRule::new(3);
+        let a = 5;
+        let q: f64 = r
+            .points
+            .iter()
+            .zip(&r.weights)
+            .map(|(x, w)| w * x[0].powi(a))
+            .sum();
+        let exact = factorial(5) / factorial(7);
+        assert!((q - exact).abs() > 1e-8);
+    }
+}

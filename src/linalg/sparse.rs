@@ -1,0 +1,414 @@
+//! Fixed sparsity patterns with precomputed scatter positions, and sparse symmetric solvers
+//! (faer LLᵀ / LDLᵀ) whose symbolic analysis is done once per pattern.
+
+use super::LinalgError;
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::linalg::cholesky::llt::factor::LltRegularization;
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side};
+
+/// Column-compressed pattern of an assembled (condensed) system plus, for every cell, the index
+/// into the value array of each entry of its local `d × d` matrix.
+///
+/// The pattern is symmetric and complete (both triangles are stored).
+#[derive(Clone, Debug)]
+pub struct ScatterPlan {
+    num_dofs: usize,
+    local_dim: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    /// `positions[(c * d + i) * d + j]`: value index of (row `dof_i`, column `dof_j`).
+    positions: Vec<u32>,
+    diagonal: Vec<usize>,
+    cell_dofs: Vec<u32>,
+}
+
+impl ScatterPlan {
+    /// Builds the pattern of `Σ_c P_cᵀ A_c P_c` where `cell_dofs` holds `local_dim` global dofs
+    /// per cell (repeats inside a cell are allowed and summed).
+    pub fn build(num_dofs: usize, local_dim: usize, cell_dofs: &[u32]) -> Self {
+        assert_eq!(cell_dofs.len() % local_dim, 0);
+        let nc = cell_dofs.len() / local_dim;
+        // dof -> cells adjacency (CSR)
+        let mut count = vec![0usize; num_dofs + 1];
+        for &d in cell_dofs {
+            count[d as usize + 1] += 1;
+        }
+        for i in 0..num_dofs {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut dof_cells = vec![0u32; cell_dofs.len()];
+        for (k, &d) in cell_dofs.iter().enumerate() {
+            dof_cells[fill[d as usize]] = (k / local_dim) as u32;
+            fill[d as usize] += 1;
+        }
+        let mut col_ptr = Vec::with_capacity(num_dofs + 1);
+        col_ptr.push(0);
+        let mut row_idx = Vec::new();
+        let mut rows: Vec<usize> = Vec::new();
+        for d in 0..num_dofs {
+            rows.clear();
+            for &c in &dof_cells[count[d]..count[d + 1]] {
+                let c = c as usize;
+                rows.extend(
+                    cell_dofs[c * local_dim..(c + 1) * local_dim]
+                        .iter()
+                        .map(|&r| r as usize),
+                );
+            }
+            rows.sort_unstable();
+            rows.dedup();
+            if rows.binary_search(&d).is_err() {
+                // an unused dof still gets a diagonal entry
+                rows.push(d);
+                rows.sort_unstable();
+            }
+            row_idx.extend_from_slice(&rows);
+            col_ptr.push(row_idx.len());
+        }
+        let find = |row: usize, col: usize| -> usize {
+            let s = &row_idx[col_ptr[col]..col_ptr[col + 1]];
+            col_ptr[col] + s.binary_search(&row).expect("entry in pattern")
+        };
+        let mut positions = Vec::with_capacity(nc * local_dim * local_dim);
+        for c in 0..nc {
+            let dofs = &cell_dofs[c * local_dim..(c + 1) * local_dim];
+            for &r in dofs {
+                for &cc in dofs {
+                    positions.push(find(r as usize, cc as usize) as u32);
+                }
+            }
+        }
+        let diagonal = (0..num_dofs).map(|d| find(d, d)).collect();
+        ScatterPlan {
+            num_dofs,
+            local_dim,
+            col_ptr,
+            row_idx,
+            positions,
+            diagonal,
+            cell_dofs: cell_dofs.to_vec(),
+        }
+    }
+
+    /// Number of rows/columns.
+    pub fn num_dofs(&self) -> usize {
+        self.num_dofs
+    }
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+    /// Local matrix dimension `d`.
+    pub fn local_dim(&self) -> usize {
+        self.local_dim
+    }
+    /// Global dofs of cell `c`.
+    #[inline]
+    pub fn cell_dofs(&self, c: usize) -> &[u32] {
+        &self.cell_dofs[c * self.local_dim..(c + 1) * self.local_dim]
+    }
+    /// Zeroed value array for this pattern.
+    pub fn zero_values(&self) -> Vec<f64> {
+        vec![0.0; self.nnz()]
+    }
+
+    /// `values += P_cᵀ local P_c` and `rhs += P_cᵀ local_rhs` for cell `c`, with symmetric
+    /// elimination of constrained dofs (`u_d = g_d`): constrained rows are skipped and
+    /// constrained columns are moved to the right side. `local` is row-major `d × d`
+    /// (row = test). No search, no allocation.
+    #[inline]
+    pub fn add_cell(
+        &self,
+        c: usize,
+        local: &[f64],
+        local_rhs: &[f64],
+        constraints: Option<&Constraints>,
+        values: &mut [f64],
+        rhs: &mut [f64],
+    ) {
+        let d = self.local_dim;
+        let dofs = self.cell_dofs(c);
+        let pos = &self.positions[c * d * d..(c + 1) * d * d];
+        match constraints {
+            None => {
+                for i in 0..d {
+                    rhs[dofs[i] as usize] += local_rhs[i];
+                    for j in 0..d {
+                        values[pos[i * d + j] as usize] += local[i * d + j];
+                    }
+                }
+            }
+            Some(cons) => {
+                for i in 0..d {
+                    let di = dofs[i] as usize;
+                    if cons.fixed[di] {
+                        continue;
+                    }
+                    rhs[di] += local_rhs[i];
+                    for j in 0..d {
+                        let dj = dofs[j] as usize;
+                        if cons.fixed[dj] {
+                            rhs[di] -= local[i * d + j] * cons.value[dj];
+                        } else {
+                            values[pos[i * d + j] as usize] += local[i * d + j];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Finishes a constrained assembly: unit diagonal and `rhs = g` on constrained dofs.
+    pub fn finish_constraints(&self, constraints: &Constraints, values: &mut [f64], rhs: &mut [f64]) {
+        for d in 0..self.num_dofs {
+            if constraints.fixed[d] {
+                values[self.diagonal[d]] = constraints.diagonal;
+                rhs[d] = constraints.diagonal * constraints.value[d];
+            }
+        }
+    }
+
+    /// `y = A x` for a matrix with this pattern.
+    pub fn matvec(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        for col in 0..self.num_dofs {
+            for k in self.col_ptr[col]..self.col_ptr[col + 1] {
+                y[self.row_idx[k]] += values[k] * x[col];
+            }
+        }
+    }
+
+    fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(
+            self.num_dofs,
+            self.num_dofs,
+            &self.col_ptr,
+            None,
+            &self.row_idx,
+        )
+    }
+}
+
+/// Dofs with prescribed values (eliminated symmetrically, see [`ScatterPlan::add_cell`]).
+#[derive(Clone, Debug)]
+pub struct Constraints {
+    /// Whether each dof is constrained.
+    pub fixed: Vec<bool>,
+    /// Prescribed values (read only where `fixed`).
+    pub value: Vec<f64>,
+    /// Diagonal entry placed on constrained rows (sign and scale matter for LDLᵀ inertia).
+    pub diagonal: f64,
+}
+
+impl Constraints {
+    /// No dof constrained.
+    pub fn none(num_dofs: usize) -> Self {
+        Constraints {
+            fixed: vec![false; num_dofs],
+            value: vec![0.0; num_dofs],
+            diagonal: 1.0,
+        }
+    }
+    /// Constrains `dof` to `value`.
+    pub fn fix(&mut self, dof: usize, value: f64) {
+        self.fixed[dof] = true;
+        self.value[dof] = value;
+    }
+    /// Number of constrained dofs.
+    pub fn count(&self) -> usize {
+        self.fixed.iter().filter(|f| **f).count()
+    }
+}
+
+/// Which numeric factorisation a [`SymmetricSolver`] uses.
+#[derive(Clone, Debug)]
+pub enum Factorization {
+    /// Sparse Cholesky `LLᵀ` (SPD matrices).
+    Cholesky,
+    /// Sparse `LDLᵀ` without pivoting, with dynamic regularisation towards the expected sign
+    /// of each pivot (+1 / −1) for symmetric quasi-definite matrices.
+    Ldlt {
+        /// Expected sign of each diagonal pivot.
+        signs: Vec<i8>,
+    },
+}
+
+/// A sparse symmetric direct solver for one [`ScatterPlan`]: the symbolic analysis (AMD
+/// ordering, elimination tree, supernodes) is done once, numeric factorisations reuse it and
+/// its buffers.
+pub struct SymmetricSolver {
+    symbolic: SymbolicCholesky<usize>,
+    pattern: SymbolicSparseColMat<usize>,
+    kind: Factorization,
+    l_values: Vec<f64>,
+    mem: MemBuffer,
+    par: Par,
+    factored: bool,
+}
+
+impl SymmetricSolver {
+    /// Symbolic analysis of the plan's pattern.
+    pub fn analyse(plan: &ScatterPlan, kind: Factorization) -> Result<Self, LinalgError> {
+        let symbolic = factorize_symbolic_cholesky(
+            plan.symbolic(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        let par = Par::rayon(0);
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(2, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        let pattern = SymbolicSparseColMat::new_checked(
+            plan.num_dofs,
+            plan.num_dofs,
+            plan.col_ptr.clone(),
+            None,
+            plan.row_idx.clone(),
+        );
+        Ok(SymmetricSolver {
+            l_values: vec![0.0; symbolic.len_val()],
+            symbolic,
+            pattern,
+            kind,
+            mem,
+            par,
+            factored: false,
+        })
+    }
+
+    /// Number of stored entries of the factor.
+    pub fn factor_nnz(&self) -> usize {
+        self.symbolic.len_val()
+    }
+
+    /// Numeric factorisation of the matrix with this pattern and `values`.
+    pub fn factor(&mut self, values: &[f64]) -> Result<(), LinalgError> {
+        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        let stack = MemStack::new(&mut self.mem);
+        self.factored = false;
+        match &self.kind {
+            Factorization::Cholesky => {
+                self.symbolic
+                    .factorize_numeric_llt::<f64>(
+                        &mut self.l_values,
+                        a,
+                        Side::Lower,
+                        LltRegularization {
+                            dynamic_regularization_delta: 0.0,
+                            dynamic_regularization_epsilon: 0.0,
+                        },
+                        self.par,
+                        stack,
+                        Default::default(),
+                    )
+                    .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+            }
+            Factorization::Ldlt { signs } => {
+                self.symbolic
+                    .factorize_numeric_ldlt::<f64>(
+                        &mut self.l_values,
+                        a,
+                        Side::Lower,
+                        LdltRegularization {
+                            dynamic_regularization_signs: Some(signs),
+                            dynamic_regularization_delta: 1e-12,
+                            dynamic_regularization_epsilon: 1e-15,
+                        },
+                        self.par,
+                        stack,
+                        Default::default(),
+                    )
+                    .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+            }
+        }
+        self.factored = true;
+        Ok(())
+    }
+
+    /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column in
+    /// `rhs` (`rhs.len() = n · ncols`).
+    ///
+    /// # Panics
+    /// If [`SymmetricSolver::factor`] has not succeeded.
+    pub fn solve_in_place(&mut self, rhs: &mut [f64], ncols: usize) {
+        assert!(self.factored, "solve before a successful factorisation");
+        let n = self.pattern.nrows();
+        assert_eq!(rhs.len(), n * ncols);
+        for chunk in 0..ncols.div_ceil(2) {
+            let c0 = 2 * chunk;
+            let c1 = (c0 + 2).min(ncols);
+            let sub = MatMut::from_column_major_slice_mut(&mut rhs[c0 * n..c1 * n], n, c1 - c0);
+            let stack = MemStack::new(&mut self.mem);
+            match &self.kind {
+                Factorization::Cholesky => LltRef::new(&self.symbolic, &self.l_values)
+                    .solve_in_place_with_conj(Conj::No, sub, self.par, stack),
+                Factorization::Ldlt { .. } => LdltRef::new(&self.symbolic, &self.l_values)
+                    .solve_in_place_with_conj(Conj::No, sub, self.par, stack),
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 1D Laplacian assembled from 2-dof "cells" plus a mass term.
+    fn laplace_plan(n: usize) -> (ScatterPlan, Vec<f64>) {
+        let cell_dofs: Vec<u32> = (0..n as u32 - 1).flat_map(|i| [i, i + 1]).collect();
+        let plan = ScatterPlan::build(n, 2, &cell_dofs);
+        let mut values = plan.zero_values();
+        let mut rhs = vec![0.0; n];
+        for c in 0..n - 1 {
+            plan.add_cell(c, &[1.1, -1.0, -1.0, 1.1], &[1.0, 1.0], None, &mut values, &mut rhs);
+        }
+        (plan, values)
+    }
+
+    #[test]
+    fn cholesky_and_ldlt_solve() {
+        let n = 50;
+        let (plan, values) = laplace_plan(n);
+        let x0: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let mut b = vec![0.0; n];
+        plan.matvec(&values, &x0, &mut b);
+        for kind in [
+            Factorization::Cholesky,
+            Factorization::Ldlt { signs: vec![1; n] },
+        ] {
+            let mut s = SymmetricSolver::analyse(&plan, kind).unwrap();
+            s.factor(&values).unwrap();
+            let mut x = [b.clone(), b.clone()].concat();
+            s.solve_in_place(&mut x, 2);
+            for i in 0..n {
+                assert!((x[i] - x0[i]).abs() < 1e-10);
+                assert!((x[n + i] - x0[i]).abs() < 1e-10);
+            }
+        }
+    }
+
+    #[test]
+    fn cholesky_rejects_indefinite() {
+        let n = 5;
+        let cell_dofs: Vec<u32> = (0..n as u32 - 1).flat_map(|i| [i, i + 1]).collect();
+        let plan = ScatterPlan::build(n, 2, &cell_dofs);
+        let mut values = plan.zero_values();
+        let mut rhs = vec![0.0; n];
+        for c in 0..n - 1 {
+            plan.add_cell(c, &[-1.0, 0.0, 0.0, -1.0], &[0.0, 0.0], None, &mut values, &mut rhs);
+        }
+        let mut s = SymmetricSolver::analyse(&plan, Factorization::Cholesky).unwrap();
+        assert!(s.factor(&values).is_err());
+    }
+}
