@@ -1,1 +1,3 @@
 //! pmflow
+
+pub mod io;
