@@ -1,0 +1,276 @@
+//! Explicit Runge–Kutta particle advection through a frozen velocity field
+//! (algorithm.md §10.1). Every stage position is a displacement from `x^n`, tracked through the
+//! mesh (so each stage reflects independently at closed walls, §10.3 [R]).
+
+use super::locate::{LocateError, TrackResult, Tracker};
+use super::store::Particles;
+use crate::fem::{DgField, LagrangeTriangle};
+use crate::mesh::Mesh;
+use rayon::prelude::*;
+
+/// An explicit Runge–Kutta method as data.
+#[derive(Clone, Copy, Debug)]
+pub struct ButcherTableau {
+    /// Strictly lower-triangular stage coefficients, row `s` has `s` entries.
+    pub a: &'static [&'static [f64]],
+    /// Weights.
+    pub b: &'static [f64],
+    /// Nodes (informative: the velocity is frozen).
+    pub c: &'static [f64],
+}
+
+impl ButcherTableau {
+    /// Forward Euler.
+    pub const EULER: ButcherTableau = ButcherTableau {
+        a: &[&[]],
+        b: &[1.0],
+        c: &[0.0],
+    };
+    /// Heun's second-order method.
+    pub const RK2: ButcherTableau = ButcherTableau {
+        a: &[&[], &[1.0]],
+        b: &[0.5, 0.5],
+        c: &[0.0, 1.0],
+    };
+    /// Ralston's third-order method (used for all two-phase runs).
+    pub const RK3: ButcherTableau = ButcherTableau {
+        a: &[&[], &[0.5], &[0.0, 0.75]],
+        b: &[2.0 / 9.0, 1.0 / 3.0, 4.0 / 9.0],
+        c: &[0.0, 0.5, 0.75],
+    };
+    /// Number of stages.
+    pub fn stages(&self) -> usize {
+        self.b.len()
+    }
+}
+
+/// A velocity field that can be evaluated in a given host cell.
+pub trait VelocityField: Sync {
+    /// Velocity at `x` using the representation of cell `cell`.
+    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2];
+}
+
+/// A spatially constant velocity.
+#[derive(Clone, Copy, Debug)]
+pub struct ConstantVelocity(pub [f64; 2]);
+
+impl VelocityField for ConstantVelocity {
+    #[inline]
+    fn velocity(&self, _cell: usize, _x: [f64; 2]) -> [f64; 2] {
+        self.0
+    }
+}
+
+/// A `[DG P_k]²` velocity evaluated with the host cell's polynomial (algorithm.md §4).
+pub struct DgVelocity<'a> {
+    /// The mesh.
+    pub mesh: &'a Mesh,
+    /// The cell basis of the field.
+    pub basis: &'a LagrangeTriangle,
+    /// The field (2 components).
+    pub field: &'a DgField,
+}
+
+impl VelocityField for DgVelocity<'_> {
+    #[inline]
+    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2] {
+        let mut u = [0.0; 2];
+        self.field.eval(self.mesh, self.basis, cell, x, &mut u);
+        u
+    }
+}
+
+/// Outcome of an advection step.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AdvectReport {
+    /// Particles removed through open boundaries.
+    pub escaped: usize,
+}
+
+/// Advects all particles over `dt` with `tableau` through `velocity`, tracking host cells, then
+/// removes escaped particles and re-sorts by cell.
+///
+/// # Errors
+/// A particle whose path cannot be tracked and whose end point lies outside the mesh.
+pub fn advect<V: VelocityField>(
+    mesh: &Mesh,
+    tracker: &Tracker,
+    particles: &mut Particles,
+    velocity: &V,
+    dt: f64,
+    tableau: &ButcherTableau,
+) -> Result<AdvectReport, LocateError> {
+    let ns = tableau.stages();
+    let (xs, cells) = particles.positions_mut();
+    let outcome: Vec<Result<bool, LocateError>> = xs
+        .par_iter_mut()
+        .zip(cells.par_iter_mut())
+        .enumerate()
+        .map(|(p, (x, cell))| {
+            let x0 = *x;
+            let c0 = *cell as usize;
+            let mut k = [[0.0f64; 2]; 4];
+            let mut c_stage = c0;
+            let mut x_stage = x0;
+            for s in 0..ns {
+                if s > 0 {
+                    let mut disp = [0.0; 2];
+                    for (j, a) in tableau.a[s].iter().enumerate() {
+                        disp[0] += dt * a * k[j][0];
+                        disp[1] += dt * a * k[j][1];
+                    }
+                    match tracker.track(mesh, c0, x0, disp) {
+                        TrackResult::Inside { cell, x } => {
+                            c_stage = cell;
+                            x_stage = x;
+                        }
+                        TrackResult::Escaped => return Ok(true),
+                        TrackResult::Lost => {
+                            return Err(LocateError {
+                                particle: p,
+                                x: x0[0] + disp[0],
+                                y: x0[1] + disp[1],
+                            })
+                        }
+                    }
+                }
+                k[s] = velocity.velocity(c_stage, x_stage);
+            }
+            let mut disp = [0.0; 2];
+            for (j, b) in tableau.b.iter().enumerate() {
+                disp[0] += dt * b * k[j][0];
+                disp[1] += dt * b * k[j][1];
+            }
+            match tracker.track(mesh, c0, x0, disp) {
+                TrackResult::Inside { cell: c, x: xe } => {
+                    *x = xe;
+                    *cell = c as u32;
+                    Ok(false)
+                }
+                TrackResult::Escaped => Ok(true),
+                TrackResult::Lost => Err(LocateError {
+                    particle: p,
+                    x: x0[0] + disp[0],
+                    y: x0[1] + disp[1],
+                }),
+            }
+        })
+        .collect();
+    let mut escaped = Vec::with_capacity(outcome.len());
+    for o in outcome {
+        escaped.push(o?);
+    }
+    let n_escaped = escaped.iter().filter(|e| **e).count();
+    if n_escaped > 0 {
+        particles.remove(&escaped);
+    }
+    particles.sort_by_cell();
+    Ok(AdvectReport { escaped: n_escaped })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{rectangle, Diagonal};
+    use crate::particles::locate::ParticleBoundary;
+
+    fn rotation_error(tableau: &ButcherTableau, dt: f64) -> f64 {
+        // algorithm.md §10.1: u = π(−(y−0.5), x−0.5) represented exactly in DG P1
+        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [10, 10], Diagonal::Right, [false; 2]).unwrap();
+        let basis = LagrangeTriangle::new(1);
+        let pi = std::f64::consts::PI;
+        let field = DgField::interpolate(&mesh, &basis, 2, |x, out| {
+            out[0] = -pi * (x[1] - 0.5);
+            out[1] = pi * (x[0] - 0.5);
+        });
+        let vel = DgVelocity {
+            mesh: &mesh,
+            basis: &basis,
+            field: &field,
+        };
+        let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+        let mut p = Particles::new(mesh.num_cells());
+        let x0 = [0.25, 0.25];
+        p.push(x0, tracker.locator.find(&mesh, x0).unwrap());
+        let steps = (2.0 / dt).round() as usize;
+        for _ in 0..steps {
+            advect(&mesh, &tracker, &mut p, &vel, dt, tableau).unwrap();
+        }
+        // after t = 2 the particle is back at its start
+        ((p.x[0][0] - x0[0]).powi(2) + (p.x[0][1] - x0[1]).powi(2)).sqrt()
+    }
+
+    #[test]
+    fn rk_orders() {
+        for (tab, min_rate) in [
+            (ButcherTableau::EULER, 0.9),
+            (ButcherTableau::RK2, 1.95),
+            (ButcherTableau::RK3, 2.9),
+        ] {
+            let dts = [0.08, 0.04, 0.02, 0.01, 0.005];
+            let errs: Vec<f64> = dts.iter().map(|dt| rotation_error(&tab, *dt)).collect();
+            let best = errs
+                .windows(2)
+                .map(|w| (w[0] / w[1]).log2())
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(best > min_rate, "stages {} errors {errs:?} best rate {best}", tab.stages());
+        }
+    }
+
+    #[test]
+    fn periodic_translation_recovers_positions() {
+        // algorithm.md §10.3: u = (1, 1), dt = 0.05, t = 1 on the bi-periodic unit square
+        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [8, 8], Diagonal::Right, [true, true]).unwrap();
+        let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+        let mut p = Particles::new(mesh.num_cells());
+        let mut rng = crate::particles::Rng::new(3);
+        for _ in 0..500 {
+            let x = [rng.uniform(), rng.uniform()];
+            p.push(x, tracker.locator.find(&mesh, x).unwrap());
+        }
+        p.sort_by_cell();
+        let start = p.x.clone();
+        for tab in [ButcherTableau::EULER, ButcherTableau::RK3] {
+            let mut q = p.clone();
+            for _ in 0..20 {
+                advect(&mesh, &tracker, &mut q, &ConstantVelocity([1.0, 1.0]), 0.05, &tab).unwrap();
+            }
+            assert_eq!(q.len(), 500);
+            let mut a: Vec<[f64; 2]> = q.x.clone();
+            let mut b = start.clone();
+            let key = |v: &[f64; 2]| ((v[0] * 1e6).round() as i64, (v[1] * 1e6).round() as i64);
+            a.sort_by_key(key);
+            b.sort_by_key(key);
+            for (u, v) in a.iter().zip(&b) {
+                let d0 = (u[0] - v[0]).abs();
+                let d1 = (u[1] - v[1]).abs();
+                assert!(d0.min(1.0 - d0) < 1e-10 && d1.min(1.0 - d1) < 1e-10, "{u:?} vs {v:?}");
+            }
+            for (i, x) in q.x.iter().enumerate() {
+                let l = crate::mesh::barycentric(mesh.cell_geometry(q.cell[i] as usize).to_reference(*x));
+                assert!(l.iter().all(|v| *v > -1e-10));
+            }
+        }
+    }
+
+    #[test]
+    fn open_boundary_test() {
+        // particles in [0.955,1]×[0.45,0.55], u = (1,1), dt = 0.05, right wall open
+        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [20, 20], Diagonal::Right, [false; 2]).unwrap();
+        let mut b = [ParticleBoundary::Closed; 4];
+        b[1] = ParticleBoundary::Open;
+        let tracker = Tracker::new(&mesh, b);
+        let mut p = Particles::new(mesh.num_cells());
+        for i in 0..10 {
+            for j in 0..10 {
+                let x = [0.955 + 0.045 * (i as f64 + 0.5) / 10.0, 0.45 + 0.1 * (j as f64 + 0.5) / 10.0];
+                p.push(x, tracker.locator.find(&mesh, x).unwrap());
+            }
+        }
+        for tab in [ButcherTableau::EULER, ButcherTableau::RK2, ButcherTableau::RK3] {
+            let mut q = p.clone();
+            advect(&mesh, &tracker, &mut q, &ConstantVelocity([1.0, 1.0]), 0.05, &tab).unwrap();
+            assert_eq!(q.len(), 0);
+        }
+    }
+}

@@ -1,0 +1,13 @@
+//! Lagrangian particles: structure-of-arrays storage grouped by host cell, seeding, location
+//! and Runge–Kutta advection (algorithm.md §4, §10).
+
+pub mod advect;
+pub mod locate;
+pub mod rng;
+pub mod seed;
+pub mod store;
+
+pub use advect::{advect, AdvectReport, ButcherTableau, ConstantVelocity, DgVelocity, VelocityField};
+pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
+pub use rng::Rng;
+pub use store::{Particles, PropertyId};

@@ -1,0 +1,202 @@
+//! Structure-of-arrays particle storage: positions, host cells and property columns, grouped by
+//! host cell with CSR offsets after [`Particles::sort_by_cell`] (design.md §4).
+
+/// Handle of a property column (returned by [`Particles::add_property`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PropertyId(pub usize);
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+struct Property {
+    dim: usize,
+    data: Vec<f64>,
+}
+
+/// Particles as parallel arrays. Invariant: `x[p]` lies in the closure of cell `cell[p]`.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Particles {
+    /// Positions.
+    pub x: Vec<[f64; 2]>,
+    /// Host cells.
+    pub cell: Vec<u32>,
+    offsets: Vec<u32>,
+    num_cells: usize,
+    props: Vec<Property>,
+    sorted: bool,
+}
+
+impl Particles {
+    /// Empty storage for a mesh with `num_cells` cells.
+    pub fn new(num_cells: usize) -> Self {
+        Particles {
+            x: Vec::new(),
+            cell: Vec::new(),
+            offsets: vec![0; num_cells + 1],
+            num_cells,
+            props: Vec::new(),
+            sorted: true,
+        }
+    }
+    /// Adds a property column with `dim` values per particle (initialised to 0).
+    pub fn add_property(&mut self, dim: usize) -> PropertyId {
+        self.props.push(Property {
+            dim,
+            data: vec![0.0; dim * self.x.len()],
+        });
+        PropertyId(self.props.len() - 1)
+    }
+    /// Appends a particle (properties 0); invalidates the cell grouping until the next sort.
+    pub fn push(&mut self, x: [f64; 2], cell: usize) {
+        self.x.push(x);
+        self.cell.push(cell as u32);
+        for p in &mut self.props {
+            p.data.extend(std::iter::repeat_n(0.0, p.dim));
+        }
+        self.sorted = false;
+    }
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+    /// Number of mesh cells.
+    pub fn num_cells(&self) -> usize {
+        self.num_cells
+    }
+    /// Values of a property (`len · dim`).
+    pub fn property(&self, id: PropertyId) -> &[f64] {
+        &self.props[id.0].data
+    }
+    /// Mutable values of a property.
+    pub fn property_mut(&mut self, id: PropertyId) -> &mut [f64] {
+        &mut self.props[id.0].data
+    }
+    /// Values per particle of a property.
+    pub fn property_dim(&self, id: PropertyId) -> usize {
+        self.props[id.0].dim
+    }
+    /// Positions, host cells and one property mutably at once.
+    pub fn split_property_mut(&mut self, id: PropertyId) -> (&[[f64; 2]], &[u32], &mut [f64]) {
+        (&self.x, &self.cell, &mut self.props[id.0].data)
+    }
+    /// Particles of cell `c` (valid after [`Particles::sort_by_cell`]).
+    ///
+    /// # Panics
+    /// If particles were added or moved since the last sort.
+    #[inline]
+    pub fn in_cell(&self, c: usize) -> std::ops::Range<usize> {
+        assert!(self.sorted, "particles must be sorted by cell");
+        self.offsets[c] as usize..self.offsets[c + 1] as usize
+    }
+    /// CSR offsets of the cell grouping (`num_cells + 1`).
+    pub fn offsets(&self) -> &[u32] {
+        assert!(self.sorted, "particles must be sorted by cell");
+        &self.offsets
+    }
+    /// Marks the grouping stale (after positions or cells were changed in place).
+    pub fn mark_moved(&mut self) {
+        self.sorted = false;
+    }
+    /// Whether the cell grouping is valid.
+    pub fn is_sorted(&self) -> bool {
+        self.sorted
+    }
+    /// Positions and host cells mutably (marks the grouping stale).
+    pub fn positions_mut(&mut self) -> (&mut [[f64; 2]], &mut [u32]) {
+        self.sorted = false;
+        (&mut self.x, &mut self.cell)
+    }
+
+    /// Stable counting sort by host cell, O(N); all property columns follow.
+    pub fn sort_by_cell(&mut self) {
+        let n = self.len();
+        let mut counts = vec![0u32; self.num_cells + 1];
+        for &c in &self.cell {
+            counts[c as usize + 1] += 1;
+        }
+        for i in 0..self.num_cells {
+            counts[i + 1] += counts[i];
+        }
+        self.offsets.copy_from_slice(&counts);
+        let already = self.cell.windows(2).all(|w| w[0] <= w[1]);
+        if !already {
+            let mut perm = vec![0u32; n];
+            let mut fill = counts;
+            for (p, &c) in self.cell.iter().enumerate() {
+                perm[fill[c as usize] as usize] = p as u32;
+                fill[c as usize] += 1;
+            }
+            self.x = perm.iter().map(|&p| self.x[p as usize]).collect();
+            self.cell = perm.iter().map(|&p| self.cell[p as usize]).collect();
+            for prop in &mut self.props {
+                let d = prop.dim;
+                let mut out = Vec::with_capacity(prop.data.len());
+                for &p in &perm {
+                    out.extend_from_slice(&prop.data[p as usize * d..(p as usize + 1) * d]);
+                }
+                prop.data = out;
+            }
+        }
+        self.sorted = true;
+    }
+
+    /// Removes the particles for which `remove[p]` is true (keeps order).
+    pub fn remove(&mut self, remove: &[bool]) {
+        let keep = |i: usize| !remove[i];
+        let mut k = 0;
+        for i in 0..self.len() {
+            if keep(i) {
+                self.x[k] = self.x[i];
+                self.cell[k] = self.cell[i];
+                for prop in &mut self.props {
+                    let d = prop.dim;
+                    prop.data.copy_within(i * d..(i + 1) * d, k * d);
+                }
+                k += 1;
+            }
+        }
+        self.x.truncate(k);
+        self.cell.truncate(k);
+        for prop in &mut self.props {
+            prop.data.truncate(k * prop.dim);
+        }
+        self.sorted = false;
+    }
+
+    /// Smallest and largest number of particles per cell (valid after sorting).
+    pub fn per_cell_range(&self) -> (usize, usize) {
+        let o = self.offsets();
+        o.windows(2)
+            .map(|w| (w[1] - w[0]) as usize)
+            .fold((usize::MAX, 0), |(a, b), n| (a.min(n), b.max(n)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sort_groups_by_cell_and_moves_properties() {
+        let mut p = Particles::new(3);
+        let id = p.add_property(2);
+        for (i, c) in [2usize, 0, 1, 0, 2].iter().enumerate() {
+            p.push([i as f64, 0.0], *c);
+            let v = p.property_mut(id);
+            let n = v.len();
+            v[n - 2] = i as f64;
+            v[n - 1] = 10.0 * i as f64;
+        }
+        p.sort_by_cell();
+        assert_eq!(p.in_cell(0), 0..2);
+        assert_eq!(p.in_cell(1), 2..3);
+        assert_eq!(p.in_cell(2), 3..5);
+        for q in 0..5 {
+            let i = p.x[q][0];
+            assert_eq!(p.property(id)[2 * q], i);
+            assert_eq!(p.property(id)[2 * q + 1], 10.0 * i);
+        }
+    }
+}
