@@ -13,3 +13,4 @@ pub mod io;
 pub mod linalg;
 pub mod mesh;
 pub mod particles;
+pub mod projection;

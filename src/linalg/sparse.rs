@@ -164,6 +164,46 @@ impl ScatterPlan {
         }
     }
 
+    /// `rhs += P_cᵀ local_rhs` only (extra right-hand sides sharing the matrix of
+    /// [`ScatterPlan::add_cell`]); constrained columns of `local` are moved to the right side.
+    #[inline]
+    pub fn add_cell_rhs(
+        &self,
+        c: usize,
+        local: &[f64],
+        local_rhs: &[f64],
+        constraints: Option<&Constraints>,
+        rhs: &mut [f64],
+    ) {
+        let d = self.local_dim;
+        let dofs = self.cell_dofs(c);
+        for i in 0..d {
+            let di = dofs[i] as usize;
+            match constraints {
+                Some(cons) if cons.fixed[di] => continue,
+                Some(cons) => {
+                    rhs[di] += local_rhs[i];
+                    for j in 0..d {
+                        let dj = dofs[j] as usize;
+                        if cons.fixed[dj] {
+                            rhs[di] -= local[i * d + j] * cons.value[dj];
+                        }
+                    }
+                }
+                None => rhs[di] += local_rhs[i],
+            }
+        }
+    }
+
+    /// Sets `rhs = diagonal · g` on constrained dofs (for extra right-hand sides).
+    pub fn finish_constraints_rhs(&self, constraints: &Constraints, rhs: &mut [f64]) {
+        for d in 0..self.num_dofs {
+            if constraints.fixed[d] {
+                rhs[d] = constraints.diagonal * constraints.value[d];
+            }
+        }
+    }
+
     /// Finishes a constrained assembly: unit diagonal and `rhs = g` on constrained dofs.
     pub fn finish_constraints(&self, constraints: &Constraints, values: &mut [f64], rhs: &mut [f64]) {
         for d in 0..self.num_dofs {

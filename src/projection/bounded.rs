@@ -1,0 +1,193 @@
+//! Box-bounded ℓ² projection (algorithm.md §7.2): per cell the convex QP
+//! `min ½ cᵀ N_p c − Q_pᵀ c` subject to `l ≤ c_i ≤ u` on the Lagrange nodal values, solved
+//! exactly by a primal active-set method. Overshoot-free for `P_1`; not conservative.
+
+use super::{particle_contributions, ParticleView, ProjectionError, UNISOLVENCE_TOL};
+use crate::fem::{DgField, LagrangeTriangle, MAX_BASIS};
+use crate::linalg::{cholesky_in_place, cholesky_solve_in_place};
+use crate::mesh::Mesh;
+use rayon::prelude::*;
+
+/// Bounded ℓ² fit of a scalar particle property into `DG P_k` with nodal bounds `[lower, upper]`.
+///
+/// # Errors
+/// As [`super::project_l2`].
+pub fn project_bounded_l2(
+    mesh: &Mesh,
+    basis: &LagrangeTriangle,
+    particles: &ParticleView,
+    lower: f64,
+    upper: f64,
+) -> Result<DgField, ProjectionError> {
+    assert_eq!(particles.dim, 1, "bounded projection is scalar");
+    let n = basis.dim();
+    let mut field = DgField::zeros(mesh.num_cells(), basis.degree, 1);
+    field
+        .values
+        .par_chunks_mut(n)
+        .enumerate()
+        .try_for_each(|(c, out)| {
+            let mut np = [0.0; MAX_BASIS * MAX_BASIS];
+            let mut qp = [0.0; MAX_BASIS];
+            let found = particle_contributions(mesh, basis, particles, c, &mut np, &mut qp);
+            if found < n {
+                return Err(ProjectionError::TooFewParticles {
+                    cell: c,
+                    found,
+                    needed: n,
+                    degree: basis.degree,
+                });
+            }
+            box_qp(&np[..n * n], &qp[..n], n, lower, upper, out).map_err(|_| {
+                ProjectionError::NotUnisolvent {
+                    cell: c,
+                    found,
+                    degree: basis.degree,
+                }
+            })
+        })?;
+    Ok(field)
+}
+
+/// Exact solution of `min ½ xᵀ A x − bᵀ x`, `lo ≤ x ≤ hi`, `A` SPD (`n ≤ MAX_BASIS`), by a
+/// primal active-set method started from the clipped unconstrained minimiser.
+pub(crate) fn box_qp(a: &[f64], b: &[f64], n: usize, lo: f64, hi: f64, x: &mut [f64]) -> Result<(), ()> {
+    // unconstrained minimiser, clipped
+    let mut l = [0.0; MAX_BASIS * MAX_BASIS];
+    l[..n * n].copy_from_slice(a);
+    cholesky_in_place(&mut l[..n * n], n, UNISOLVENCE_TOL).map_err(|_| ())?;
+    x[..n].copy_from_slice(&b[..n]);
+    cholesky_solve_in_place(&l[..n * n], n, &mut x[..n]);
+    // 0 free, -1 at lower, +1 at upper
+    let mut state = [0i8; MAX_BASIS];
+    for i in 0..n {
+        if x[i] <= lo {
+            x[i] = lo;
+            state[i] = -1;
+        } else if x[i] >= hi {
+            x[i] = hi;
+            state[i] = 1;
+        }
+    }
+    for _ in 0..10 * n + 10 {
+        // minimise over the free set with the active set fixed
+        let free: Vec<usize> = (0..n).filter(|&i| state[i] == 0).collect();
+        let m = free.len();
+        if m > 0 {
+            let mut af = [0.0; MAX_BASIS * MAX_BASIS];
+            let mut rhs = [0.0; MAX_BASIS];
+            for (r, &i) in free.iter().enumerate() {
+                rhs[r] = b[i];
+                for j in 0..n {
+                    if state[j] != 0 {
+                        rhs[r] -= a[i * n + j] * x[j];
+                    }
+                }
+                for (s, &j) in free.iter().enumerate() {
+                    af[r * m + s] = a[i * n + j];
+                }
+            }
+            cholesky_in_place(&mut af[..m * m], m, UNISOLVENCE_TOL).map_err(|_| ())?;
+            cholesky_solve_in_place(&af[..m * m], m, &mut rhs[..m]);
+            // step from the feasible x towards the free minimiser, stop at the first bound
+            let mut alpha = 1.0f64;
+            let mut block = None;
+            for (r, &i) in free.iter().enumerate() {
+                let step = rhs[r] - x[i];
+                if step < 0.0 && x[i] + step < lo {
+                    let t = (lo - x[i]) / step;
+                    if t < alpha {
+                        alpha = t;
+                        block = Some((i, -1i8));
+                    }
+                } else if step > 0.0 && x[i] + step > hi {
+                    let t = (hi - x[i]) / step;
+                    if t < alpha {
+                        alpha = t;
+                        block = Some((i, 1i8));
+                    }
+                }
+            }
+            for (r, &i) in free.iter().enumerate() {
+                x[i] += alpha * (rhs[r] - x[i]);
+            }
+            if let Some((i, s)) = block {
+                x[i] = if s < 0 { lo } else { hi };
+                state[i] = s;
+                continue;
+            }
+        }
+        // KKT check on the active set: gradient g = A x − b
+        let mut worst = None;
+        let mut worst_v = 0.0;
+        for i in 0..n {
+            if state[i] == 0 {
+                continue;
+            }
+            let g: f64 = (0..n).map(|j| a[i * n + j] * x[j]).sum::<f64>() - b[i];
+            // at lower bound need g ≥ 0, at upper need g ≤ 0
+            let violation = if state[i] < 0 { -g } else { g };
+            if violation > worst_v + 1e-14 * b.iter().fold(1.0f64, |s, v| s.max(v.abs())) {
+                worst_v = violation;
+                worst = Some(i);
+            }
+        }
+        match worst {
+            Some(i) => state[i] = 0,
+            None => return Ok(()),
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_qp_matches_brute_force() {
+        let mut rng = crate::particles::Rng::new(7);
+        for _ in 0..200 {
+            let n = 3;
+            let m: Vec<f64> = (0..n * n).map(|_| rng.uniform() - 0.5).collect();
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] = (0..n).map(|k| m[k * n + i] * m[k * n + j]).sum::<f64>()
+                        + if i == j { 0.1 } else { 0.0 };
+                }
+            }
+            let b: Vec<f64> = (0..n).map(|_| 4.0 * (rng.uniform() - 0.5)).collect();
+            let mut x = vec![0.0; n];
+            box_qp(&a, &b, n, -1.0, 1.0, &mut x).unwrap();
+            let f = |x: &[f64]| {
+                let mut v = 0.0;
+                for i in 0..n {
+                    for j in 0..n {
+                        v += 0.5 * x[i] * a[i * n + j] * x[j];
+                    }
+                    v -= b[i] * x[i];
+                }
+                v
+            };
+            // compare against a fine grid search
+            let fx = f(&x);
+            let g = 40;
+            let mut best = f64::INFINITY;
+            for i in 0..=g {
+                for j in 0..=g {
+                    for k in 0..=g {
+                        let y = [
+                            -1.0 + 2.0 * i as f64 / g as f64,
+                            -1.0 + 2.0 * j as f64 / g as f64,
+                            -1.0 + 2.0 * k as f64 / g as f64,
+                        ];
+                        best = best.min(f(&y));
+                    }
+                }
+            }
+            assert!(x.iter().all(|v| (-1.0..=1.0).contains(v)));
+            assert!(fx <= best + 1e-12, "active set {fx} vs grid {best}");
+        }
+    }
+}

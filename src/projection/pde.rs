@@ -1,0 +1,588 @@
+//! PDE-constrained particle → mesh projection (algorithm.md §5, §6).
+//!
+//! Per cell `K` the optimality system has local unknowns `(ψ_K, λ_K)` (`ψ ∈ DG P_k`, `λ ∈ P_0`)
+//! and facet unknowns `ψ̄ ∈ DGT P_k`:
+//!
+//! ```text
+//! [ N+N_p  G  L ] [ψ]   [Q_p]      N = β∮φφ + ζ∫∇φ·∇φ,  G = ∫ w φ / Δt,  L = −β∮φ φ̄
+//! [ Gᵀ     0  H ] [λ] = [ R ]      H = ∮ (a·n) w̄ φ̄,     B = β∮φ̄ φ̄,       R = ∫ψ*/Δt
+//! [ Lᵀ     Hᵀ B ] [ψ̄]   [ 0 ]
+//! ```
+//!
+//! (`w = 1, w̄ = 1` for density; `w = ρ^{n+1}`, `w̄ = ρ̄^{n+1}` for momentum, §6.) The local
+//! block `K_K = [[N+N_p, G],[Gᵀ, 0]]` is eliminated (§5.5): the condensed facet matrix
+//! `Σ_K B_K − C_Kᵀ K_K⁻¹ C_K` (`C_K = [L_K; H_K]`) is SPD and factorised by sparse Cholesky
+//! whose symbolic analysis is reused; back-substitution solves the local block, whose second
+//! row is the cell's conservation law, so conservation (eq. 14) holds to round-off for any
+//! facet vector (§5.6). Vector data (`dim = 2`) share one matrix and one factorisation.
+
+use super::{particle_contributions, ParticleView, ProjectionError, UNISOLVENCE_TOL};
+use crate::fem::{
+    dim_pk, CellTables, DgField, FacetTables, LagrangeInterval, LagrangeTriangle, TraceSpace,
+    MAX_BASIS,
+};
+use crate::linalg::{Constraints, Factorization, SaddleFactor, ScatterPlan, SymmetricSolver};
+use crate::mesh::Mesh;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Parameters of the projection (algorithm.md §5.1).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PdeProjectionParams {
+    /// Facet penalty `β` (reference 1e-6).
+    pub beta: f64,
+    /// `H¹`-seminorm smoothing `ζ` (0 for smooth data, ~20 for density jumps).
+    pub zeta: f64,
+}
+
+/// The advective field `a` whose normal component `a·n` is the facet flux.
+#[derive(Clone, Copy)]
+pub enum Advection<'a> {
+    /// A constant vector.
+    Constant([f64; 2]),
+    /// A `[DG P_m]²` cell field (e.g. the Stokes cell velocity; normal-continuous if `H(div)`).
+    Cell {
+        /// Basis of the field.
+        basis: &'a LagrangeTriangle,
+        /// The field (2 components).
+        field: &'a DgField,
+    },
+    /// A vector trace field (e.g. the Stokes facet velocity `ū_h`), `values[dof * 2 + comp]`.
+    Trace {
+        /// Its (scalar) trace space.
+        space: &'a TraceSpace,
+        /// Values, two per dof.
+        values: &'a [f64],
+    },
+}
+
+/// Inputs of one projection solve.
+pub struct PdeProjectionInput<'a> {
+    /// Particles at their new positions, grouped by cell, and the projected property.
+    pub particles: ParticleView<'a>,
+    /// Time step `Δt`.
+    pub dt: f64,
+    /// `∫_K ψ*` per cell and component (`num_cells × dim`): the old state of the conservation law.
+    pub old_integrals: &'a [f64],
+    /// Advective field.
+    pub advection: Advection<'a>,
+    /// Weight `w` of the state equation's cell term (`ρ^{n+1}` for momentum), `None` = 1.
+    pub cell_weight: Option<(&'a LagrangeTriangle, &'a DgField)>,
+    /// Weight `w̄` of the facet flux on this projection's trace space (`ρ̄^{n+1}`), `None` = 1.
+    pub facet_weight: Option<&'a [f64]>,
+    /// Dirichlet values of `ψ̄` (scalar projections only).
+    pub dirichlet: Option<&'a Constraints>,
+}
+
+/// Wall-clock seconds of the phases of one projection.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct ProjectionTimings {
+    /// Local blocks and condensation.
+    pub assemble: f64,
+    /// Numeric factorisation.
+    pub factor: f64,
+    /// Triangular solves.
+    pub solve: f64,
+    /// Back-substitution and diagnostics.
+    pub back_substitute: f64,
+}
+
+/// Result of one projection.
+#[derive(Clone, Debug)]
+pub struct PdeProjectionOutput {
+    /// `ψ_h` in `[DG P_k]^dim`.
+    pub field: DgField,
+    /// `ψ̄_h`, component-major: `facet_values[comp * num_dofs + dof]`.
+    pub facet_values: Vec<f64>,
+    /// Multiplier `λ_K` per cell and component (`num_cells × dim`).
+    pub multiplier: Vec<f64>,
+    /// Local conservation residual, seed eq. (14) (summed over components in quadrature).
+    pub local_residual: f64,
+    /// `Σ_{F ⊂ ∂Ω} ∫_F (a·n) w̄ ψ̄` per component (non-periodic boundary flux).
+    pub boundary_flux: [f64; 2],
+    /// `∫_Ω w ψ_h` per component.
+    pub weighted_integral: [f64; 2],
+    /// Phase timings.
+    pub timings: ProjectionTimings,
+}
+
+/// A reusable PDE-constrained projection for one mesh and degree: tables, trace space,
+/// scatter plan and the symbolic Cholesky analysis are built once.
+pub struct PdeProjection {
+    /// Parameters.
+    pub params: PdeProjectionParams,
+    /// Cell basis `P_k`.
+    pub basis: LagrangeTriangle,
+    /// The facet space `DGT P_k`.
+    pub trace: TraceSpace,
+    cell_tables: CellTables,
+    facet_tables: FacetTables,
+    plan: ScatterPlan,
+    solver: SymmetricSolver,
+    /// Flux `(a·n) w̄` at facet points: `[(c * 3 + j) * nq + q]`.
+    flux: Vec<f64>,
+    condensed: Vec<f64>,
+    condensed_rhs: Vec<f64>,
+    back_y: Vec<f64>,
+    back_z: Vec<f64>,
+}
+
+/// Per-thread scratch of the cell kernel.
+#[derive(Default)]
+struct Scratch {
+    saddle: SaddleFactor,
+    a: Vec<f64>,
+    g: Vec<f64>,
+    c: Vec<f64>,
+    col: Vec<f64>,
+}
+
+impl PdeProjection {
+    /// Builds the projection for `DG P_k` on `mesh`.
+    pub fn new(mesh: &Mesh, k: usize, params: PdeProjectionParams) -> Result<Self, ProjectionError> {
+        let basis = LagrangeTriangle::new(k);
+        let facet_basis = LagrangeInterval { degree: k };
+        let cell_tables = CellTables::new(&basis, 3 * k);
+        let facet_tables = FacetTables::new(&basis, facet_basis, 3 * k + 1);
+        let trace = TraceSpace::discontinuous(mesh, k);
+        let nfd = trace.dofs_per_cell;
+        let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
+        let solver = SymmetricSolver::analyse(&plan, Factorization::Cholesky)
+            .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        let nc = mesh.num_cells();
+        let n = basis.dim();
+        Ok(PdeProjection {
+            params,
+            flux: vec![0.0; nc * 3 * facet_tables.num_points()],
+            condensed: vec![0.0; nc * nfd * nfd],
+            condensed_rhs: Vec::new(),
+            back_y: vec![0.0; nc * (n + 1) * nfd],
+            back_z: Vec::new(),
+            basis,
+            trace,
+            cell_tables,
+            facet_tables,
+            plan,
+            solver,
+        })
+    }
+
+    /// Polynomial degree `k`.
+    pub fn degree(&self) -> usize {
+        self.basis.degree
+    }
+
+    /// Number of global (facet) unknowns.
+    pub fn num_unknowns(&self) -> usize {
+        self.trace.num_dofs
+    }
+
+    /// Fills `self.flux` with `(a·n_K) w̄` at every facet quadrature point of every cell.
+    fn compute_flux(&mut self, mesh: &Mesh, advection: &Advection, facet_weight: Option<&[f64]>) {
+        let nq = self.facet_tables.num_points();
+        let ft = &self.facet_tables;
+        let trace = &self.trace;
+        self.flux
+            .par_chunks_mut(3 * nq)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let fgs = mesh.facet_geometry(c);
+                let mut fphi = [0.0; 8];
+                for j in 0..3 {
+                    let fg = &fgs[j];
+                    let f = mesh.cell_facets[c][j] as usize;
+                    for q in 0..nq {
+                        let u = match advection {
+                            Advection::Constant(a) => *a,
+                            Advection::Cell { basis, field } => {
+                                let mut u = [0.0; 2];
+                                field.eval_reference(basis, c, ft.reference_point(j, fg, q), &mut u);
+                                u
+                            }
+                            Advection::Trace { space, values } => {
+                                let lb = LagrangeInterval {
+                                    degree: space.degree,
+                                };
+                                lb.eval_into(ft.rule.points[q], &mut fphi);
+                                let mut u = [0.0; 2];
+                                for (r, &d) in space.facet_dofs(f).iter().enumerate() {
+                                    u[0] += fphi[r] * values[2 * d as usize];
+                                    u[1] += fphi[r] * values[2 * d as usize + 1];
+                                }
+                                u
+                            }
+                        };
+                        let mut w = 1.0;
+                        if let Some(wv) = facet_weight {
+                            let fp = ft.facet_phi(q);
+                            w = trace
+                                .facet_dofs(f)
+                                .iter()
+                                .zip(fp)
+                                .map(|(&d, p)| wv[d as usize] * p)
+                                .sum();
+                        }
+                        out[j * nq + q] = (u[0] * fg.normal[0] + u[1] * fg.normal[1]) * w;
+                    }
+                }
+            });
+    }
+
+    /// Solves one projection (algorithm.md §5.5) and returns the new fields.
+    ///
+    /// # Errors
+    /// A cell with too few or degenerate particles, or a failed global factorisation.
+    pub fn project(
+        &mut self,
+        mesh: &Mesh,
+        input: &PdeProjectionInput,
+    ) -> Result<PdeProjectionOutput, ProjectionError> {
+        let t0 = Instant::now();
+        let dim = input.particles.dim;
+        let k = self.degree();
+        let n = dim_pk(k);
+        let m = k + 1;
+        let nfd = 3 * m;
+        let nl = n + 1;
+        let nc = mesh.num_cells();
+        let beta = self.params.beta;
+        let zeta = self.params.zeta;
+        let dt = input.dt;
+        self.compute_flux(mesh, &input.advection, input.facet_weight);
+        self.condensed_rhs.resize(nc * nfd * dim, 0.0);
+        self.back_z.resize(nc * nl * dim, 0.0);
+        let nq = self.facet_tables.num_points();
+        let (ct, ft, basis, flux) = (&self.cell_tables, &self.facet_tables, &self.basis, &self.flux);
+        self.condensed
+            .par_chunks_mut(nfd * nfd)
+            .zip(self.condensed_rhs.par_chunks_mut(nfd * dim))
+            .zip(self.back_y.par_chunks_mut(nl * nfd))
+            .zip(self.back_z.par_chunks_mut(nl * dim))
+            .enumerate()
+            .try_for_each_init(Scratch::default, |s, (c, (((sc, sr), y), z))| {
+                s.a.resize(n * n, 0.0);
+                s.g.resize(n, 0.0);
+                s.c.resize(nl * nfd, 0.0);
+                s.col.resize(nl.max(nfd), 0.0);
+                let mut qp = [0.0; MAX_BASIS * 2];
+                let found = particle_contributions(mesh, basis, &input.particles, c, &mut s.a, &mut qp);
+                if found < n {
+                    return Err(ProjectionError::TooFewParticles {
+                        cell: c,
+                        found,
+                        needed: n,
+                        degree: k,
+                    });
+                }
+                let geo = mesh.cell_geometry(c);
+                // cell terms: ζ ∫∇φ·∇φ and G = ∫ w φ / Δt
+                s.g.iter_mut().for_each(|v| *v = 0.0);
+                for q in 0..ct.num_points() {
+                    let w = ct.weight(q, geo);
+                    let phi = ct.phi_at(q);
+                    let weight = match input.cell_weight {
+                        None => 1.0,
+                        Some((wb, wf)) => {
+                            let mut v = [0.0];
+                            wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+                            v[0]
+                        }
+                    };
+                    for i in 0..n {
+                        s.g[i] += w * weight * phi[i] / dt;
+                    }
+                    if zeta != 0.0 {
+                        let dphi = &ct.dphi[q * n..(q + 1) * n];
+                        for i in 0..n {
+                            let gi = geo.push_gradient(dphi[i]);
+                            for j in 0..n {
+                                let gj = geo.push_gradient(dphi[j]);
+                                s.a[i * n + j] += zeta * w * (gi[0] * gj[0] + gi[1] * gj[1]);
+                            }
+                        }
+                    }
+                }
+                // facet terms
+                s.c.iter_mut().for_each(|v| *v = 0.0);
+                sc.iter_mut().for_each(|v| *v = 0.0);
+                let fgs = mesh.facet_geometry(c);
+                for j in 0..3 {
+                    let fg = &fgs[j];
+                    for q in 0..nq {
+                        let w = ft.weight(q, fg);
+                        let phi = ft.cell_phi(j, fg, q);
+                        let fphi = ft.facet_phi(q);
+                        let fl = flux[(c * 3 + j) * nq + q];
+                        for i in 0..n {
+                            for jj in 0..n {
+                                s.a[i * n + jj] += beta * w * phi[i] * phi[jj];
+                            }
+                            for r in 0..m {
+                                s.c[i * nfd + j * m + r] -= beta * w * phi[i] * fphi[r];
+                            }
+                        }
+                        for r in 0..m {
+                            s.c[n * nfd + j * m + r] += w * fl * fphi[r];
+                            for rr in 0..m {
+                                sc[(j * m + r) * nfd + j * m + rr] += beta * w * fphi[r] * fphi[rr];
+                            }
+                        }
+                    }
+                }
+                s.saddle
+                    .factor(&s.a, &s.g, n, 1, UNISOLVENCE_TOL)
+                    .map_err(|_| ProjectionError::NotUnisolvent {
+                        cell: c,
+                        found,
+                        degree: k,
+                    })?;
+                // Y = K⁻¹ C (column by column)
+                for col in 0..nfd {
+                    for i in 0..nl {
+                        s.col[i] = s.c[i * nfd + col];
+                    }
+                    s.saddle.solve_in_place(&mut s.col[..nl]);
+                    for i in 0..nl {
+                        y[i * nfd + col] = s.col[i];
+                    }
+                }
+                // z = K⁻¹ f
+                for comp in 0..dim {
+                    for i in 0..n {
+                        s.col[i] = qp[i * dim + comp];
+                    }
+                    s.col[n] = input.old_integrals[c * dim + comp] / dt;
+                    s.saddle.solve_in_place(&mut s.col[..nl]);
+                    for i in 0..nl {
+                        z[i * dim + comp] = s.col[i];
+                    }
+                }
+                // condensed matrix B − Cᵀ Y and right side −Cᵀ z
+                for r in 0..nfd {
+                    for col in 0..nfd {
+                        let mut v = 0.0;
+                        for i in 0..nl {
+                            v += s.c[i * nfd + r] * y[i * nfd + col];
+                        }
+                        sc[r * nfd + col] -= v;
+                    }
+                    for comp in 0..dim {
+                        let mut v = 0.0;
+                        for i in 0..nl {
+                            v += s.c[i * nfd + r] * z[i * dim + comp];
+                        }
+                        sr[r * dim + comp] = -v;
+                    }
+                }
+                Ok(())
+            })?;
+        // serial scatter in cell order (deterministic)
+        let nd = self.trace.num_dofs;
+        let mut values = self.plan.zero_values();
+        let mut rhs = vec![0.0; nd * dim];
+        let mut lrhs = vec![0.0; nfd];
+        for c in 0..nc {
+            let sc = &self.condensed[c * nfd * nfd..(c + 1) * nfd * nfd];
+            for comp in 0..dim {
+                for r in 0..nfd {
+                    lrhs[r] = self.condensed_rhs[(c * nfd + r) * dim + comp];
+                }
+                let col = &mut rhs[comp * nd..(comp + 1) * nd];
+                if comp == 0 {
+                    self.plan.add_cell(c, sc, &lrhs, input.dirichlet, &mut values, col);
+                } else {
+                    self.plan.add_cell_rhs(c, sc, &lrhs, input.dirichlet, col);
+                }
+            }
+        }
+        if let Some(cons) = input.dirichlet {
+            for comp in 0..dim {
+                let col = &mut rhs[comp * nd..(comp + 1) * nd];
+                if comp == 0 {
+                    self.plan.finish_constraints(cons, &mut values, col);
+                } else {
+                    self.plan.finish_constraints_rhs(cons, col);
+                }
+            }
+        }
+        let t_assemble = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        self.solver
+            .factor(&values)
+            .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        let t_factor = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        self.solver.solve_in_place(&mut rhs, dim);
+        let facet_values = rhs;
+        let t_solve = t2.elapsed().as_secs_f64();
+        let t3 = Instant::now();
+        // back-substitution: [ψ; λ] = z − Y ψ̄_K
+        let mut field = DgField::zeros(nc, k, dim);
+        let trace = &self.trace;
+        let (by, bz) = (&self.back_y, &self.back_z);
+        field
+            .values
+            .par_chunks_mut(n * dim)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let dofs = trace.cell_dofs(c);
+                let y = &by[c * nl * nfd..(c + 1) * nl * nfd];
+                let z = &bz[c * nl * dim..(c + 1) * nl * dim];
+                for comp in 0..dim {
+                    for i in 0..n {
+                        let mut v = z[i * dim + comp];
+                        for (col, &d) in dofs.iter().enumerate() {
+                            v -= y[i * nfd + col] * facet_values[comp * nd + d as usize];
+                        }
+                        out[i * dim + comp] = v;
+                    }
+                }
+            });
+        let mut multiplier = vec![0.0; nc * dim];
+        multiplier.par_chunks_mut(dim).enumerate().for_each(|(c, out)| {
+            let dofs = trace.cell_dofs(c);
+            let y = &by[(c * nl + n) * nfd..(c * nl + n + 1) * nfd];
+            let z = &bz[(c * nl + n) * dim..(c * nl + n + 1) * dim];
+            for comp in 0..dim {
+                let mut v = z[comp];
+                for (col, &d) in dofs.iter().enumerate() {
+                    v -= y[col] * facet_values[comp * nd + d as usize];
+                }
+                out[comp] = v;
+            }
+        });
+        if let Some(c) = field.first_non_finite_cell() {
+            return Err(ProjectionError::NonFinite { cell: c });
+        }
+        let balance = self.conservation(mesh, input, &field, &facet_values);
+        let t_back = t3.elapsed().as_secs_f64();
+        Ok(PdeProjectionOutput {
+            field,
+            facet_values,
+            multiplier,
+            local_residual: balance.residual,
+            boundary_flux: balance.boundary_flux,
+            weighted_integral: balance.integral,
+            timings: ProjectionTimings {
+                assemble: t_assemble,
+                factor: t_factor,
+                solve: t_solve,
+                back_substitute: t_back,
+            },
+        })
+    }
+
+    /// Seed eq. (14), recomputed from the fields:
+    /// `(Σ_K (∫_K (w ψ_h − ψ*)/Δt + ∮_{∂K} (a·n) w̄ ψ̄)²)^{1/2}`, plus the boundary flux and
+    /// `∫ w ψ_h`.
+    fn conservation(
+        &self,
+        mesh: &Mesh,
+        input: &PdeProjectionInput,
+        field: &DgField,
+        facet_values: &[f64],
+    ) -> Balance {
+        let dim = field.components;
+        let n = field.nodes_per_cell;
+        let nd = self.trace.num_dofs;
+        let nq = self.facet_tables.num_points();
+        let m = self.degree() + 1;
+        let (ct, ft) = (&self.cell_tables, &self.facet_tables);
+        (0..mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let geo = mesh.cell_geometry(c);
+                let vals = field.cell(c);
+                let mut b = Balance::default();
+                let mut cellsum = [0.0; 2];
+                for q in 0..ct.num_points() {
+                    let w = ct.weight(q, geo);
+                    let phi = ct.phi_at(q);
+                    let weight = match input.cell_weight {
+                        None => 1.0,
+                        Some((wb, wf)) => {
+                            let mut v = [0.0];
+                            wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+                            v[0]
+                        }
+                    };
+                    for comp in 0..dim {
+                        let mut v = 0.0;
+                        for i in 0..n {
+                            v += phi[i] * vals[i * dim + comp];
+                        }
+                        cellsum[comp] += w * weight * v;
+                    }
+                }
+                let mut r = [0.0; 2];
+                for comp in 0..dim {
+                    b.integral[comp] = cellsum[comp];
+                    r[comp] = (cellsum[comp] - input.old_integrals[c * dim + comp]) / input.dt;
+                }
+                let dofs = self.trace.cell_dofs(c);
+                for j in 0..3 {
+                    let fg = &mesh.facet_geometry(c)[j];
+                    let exterior = mesh.is_exterior(mesh.cell_facets[c][j] as usize);
+                    for q in 0..nq {
+                        let w = ft.weight(q, fg) * self.flux[(c * 3 + j) * nq + q];
+                        let fphi = ft.facet_phi(q);
+                        for comp in 0..dim {
+                            let mut v = 0.0;
+                            for rr in 0..m {
+                                v += fphi[rr] * facet_values[comp * nd + dofs[j * m + rr] as usize];
+                            }
+                            r[comp] += w * v;
+                            if exterior {
+                                b.boundary_flux[comp] += w * v;
+                            }
+                        }
+                    }
+                }
+                b.residual = r[0] * r[0] + r[1] * r[1];
+                b
+            })
+            .reduce(Balance::default, |a, b| Balance {
+                residual: a.residual + b.residual,
+                boundary_flux: [a.boundary_flux[0] + b.boundary_flux[0], a.boundary_flux[1] + b.boundary_flux[1]],
+                integral: [a.integral[0] + b.integral[0], a.integral[1] + b.integral[1]],
+            })
+            .finish()
+    }
+}
+
+#[derive(Clone, Copy, Default)]
+struct Balance {
+    residual: f64,
+    boundary_flux: [f64; 2],
+    integral: [f64; 2],
+}
+
+impl Balance {
+    fn finish(mut self) -> Self {
+        self.residual = self.residual.sqrt();
+        self
+    }
+}
+
+/// `∫_K ψ` per cell and component of a DG field (the `old_integrals` input for `ψ* = ψ_h^n`).
+pub fn cell_integrals(mesh: &Mesh, tables: &CellTables, field: &DgField) -> Vec<f64> {
+    let n = field.nodes_per_cell;
+    let dim = field.components;
+    let mut out = vec![0.0; mesh.num_cells() * dim];
+    out.par_chunks_mut(dim).enumerate().for_each(|(c, o)| {
+        let geo = mesh.cell_geometry(c);
+        let v = field.cell(c);
+        for q in 0..tables.num_points() {
+            let w = tables.weight(q, geo);
+            let phi = tables.phi_at(q);
+            for comp in 0..dim {
+                let mut s = 0.0;
+                for i in 0..n {
+                    s += phi[i] * v[i * dim + comp];
+                }
+                o[comp] += w * s;
+            }
+        }
+    });
+    out
+}
