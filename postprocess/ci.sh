@@ -1,0 +1,90 @@
+#!/usr/bin/env bash
+# Postprocess smoke test: render an output folder and check the PNGs.
+#
+#   bash postprocess/ci.sh OUTDIR
+#
+# 1. apt-installs the headless GL packages (libegl1 libgl1-mesa-dri) and python3-venv if
+#    apt-get exists and they are missing;
+# 2. creates postprocess/.venv and installs requirements.txt (skipped when unchanged);
+# 3. runs render_density.py (with --gif) and plot_mass.py on OUTDIR;
+# 4. runs check_png.py on every PNG they wrote (sizes, not blank, both fluid colours).
+# Exits non-zero on the first failure.
+set -euo pipefail
+
+if [ $# -ne 1 ]; then
+    echo "usage: bash postprocess/ci.sh OUTDIR" >&2
+    exit 2
+fi
+OUTDIR=$1
+HERE=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+VENV="$HERE/.venv"
+PYTHON3=${PYTHON3:-python3}
+SNAPSHOT_SIZE=600x1000
+MONTAGE_SIZE=1400x1000
+PLOT_SIZE=800x500
+
+step() { echo "== postprocess: $*"; }
+
+# --- system packages -------------------------------------------------------------------
+missing=()
+if command -v dpkg-query >/dev/null 2>&1; then
+    for pkg in libegl1 libgl1-mesa-dri; do
+        if ! dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed"; then
+            missing+=("$pkg")
+        fi
+    done
+fi
+if ! "$PYTHON3" -c "import ensurepip, venv" >/dev/null 2>&1; then
+    missing+=(python3-venv)
+fi
+if [ ${#missing[@]} -gt 0 ]; then
+    if command -v apt-get >/dev/null 2>&1; then
+        step "apt-get install ${missing[*]}"
+        export DEBIAN_FRONTEND=noninteractive
+        apt-get update -qq
+        apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+    else
+        echo "postprocess: missing ${missing[*]} and no apt-get; install them by hand" >&2
+    fi
+fi
+
+# --- Python environment ----------------------------------------------------------------
+if [ ! -x "$VENV/bin/python" ]; then
+    step "creating $VENV"
+    "$PYTHON3" -m venv "$VENV"
+fi
+if ! cmp -s "$HERE/requirements.txt" "$VENV/.installed-requirements.txt"; then
+    step "pip install -r requirements.txt"
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$HERE/requirements.txt"
+    cp "$HERE/requirements.txt" "$VENV/.installed-requirements.txt"
+fi
+PY="$VENV/bin/python"
+
+# --- render and check ------------------------------------------------------------------
+step "render_density.py $OUTDIR"
+start=$(date +%s)
+"$PY" "$HERE/render_density.py" "$OUTDIR" --size "$SNAPSHOT_SIZE" --montage-size "$MONTAGE_SIZE" --gif
+step "render_density.py took $(( $(date +%s) - start )) s"
+step "plot_mass.py $OUTDIR"
+"$PY" "$HERE/plot_mass.py" "$OUTDIR" --size "$PLOT_SIZE"
+
+PNG="$OUTDIR/png"
+shopt -s nullglob
+snapshots=("$PNG"/density_*.png)
+montages=("$PNG"/montage*.png)
+plots=("$PNG/mass_drift.png")
+if [ -f "$PNG/interface.png" ]; then plots+=("$PNG/interface.png"); fi
+if [ ${#snapshots[@]} -eq 0 ] || [ ${#montages[@]} -eq 0 ]; then
+    echo "postprocess: render_density.py wrote no density PNGs into $PNG" >&2
+    exit 1
+fi
+gifs=("$PNG"/density_*.gif)
+if [ ${#gifs[@]} -eq 0 ]; then
+    echo "postprocess: render_density.py --gif wrote no GIF into $PNG" >&2
+    exit 1
+fi
+step "check_png.py (${#snapshots[@]} snapshots, ${#montages[@]} montages, ${#plots[@]} plots)"
+"$PY" "$HERE/check_png.py" --size "$SNAPSHOT_SIZE" --density "${snapshots[@]}"
+"$PY" "$HERE/check_png.py" --size "$MONTAGE_SIZE" --density "${montages[@]}"
+"$PY" "$HERE/check_png.py" --size "$PLOT_SIZE" "${plots[@]}"
+step "ok"

@@ -1,0 +1,306 @@
+#!/usr/bin/env python3
+"""Density snapshots of a pmflow run as PNG (headless VTK + matplotlib).
+
+    python postprocess/render_density.py OUTDIR [--times T ...] [--every N]
+        [--source particles|mesh|both] [--size WxH] [--montage-size WxH] [--gif]
+
+Reads OUTDIR/particles.pvd and/or OUTDIR/fields.pvd and writes into OUTDIR/png/:
+  density_particles_<step>.png   particles coloured by their density (like the seed's Fig. 1)
+  density_mesh_<step>.png        the mesh density field (DG, drawn cell by cell)
+  montage.png                    up to 6 times side by side (particles if rendered, else mesh)
+  montage_mesh.png               the same for the mesh field when both sources are rendered
+  density_<source>.gif           with --gif: all rendered times as an animation
+(with --field F other than density, F replaces "density" in the names: F_mesh_<step>.png,
+F_montage.png, ...)
+
+Colours: viridis over a fixed range, [rho_light, rho_heavy] from OUTDIR/case.toml ([fluid]),
+else the data range of the first snapshot. Drawn without lighting, so the lightest and
+heaviest fluid show exactly the two ends of the colour map (check_png.py --density relies on
+this). The domain keeps its true aspect ratio; the VTK image is rendered at exactly the pixel
+size it occupies in the figure.
+
+Exit code 2 with a one-line message when OUTDIR has no output or no OpenGL is available.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from common import Fail, Snapshot, parse_size, prepare_headless_vtk, read_case, read_pvd, run_main
+
+CMAP = "viridis"
+MONTAGE_PANELS = 6
+
+
+def parse_args(argv):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("outdir", type=Path, help="output folder of `pmflow run`")
+    p.add_argument("--times", type=float, nargs="+", metavar="T",
+                   help="render the snapshots nearest to these times (default: all)")
+    p.add_argument("--every", type=int, default=1, metavar="N",
+                   help="render every N-th snapshot (ignored with --times)")
+    p.add_argument("--source", choices=["particles", "mesh", "both"], default="both",
+                   help="what to draw (default: both, where present)")
+    p.add_argument("--size", default="600x1000", help="snapshot PNG size WxH (default 600x1000)")
+    p.add_argument("--montage-size", default="1400x1000",
+                   help="montage.png size WxH (default 1400x1000)")
+    p.add_argument("--gif", action="store_true", help="also write an animated GIF per source")
+    p.add_argument("--no-montage", action="store_true", help="skip montage.png")
+    p.add_argument("--field", default="density",
+                   help="point array to colour by (default density; e.g. psi for scalar "
+                        "transport, coloured over its range at the first snapshot)")
+    args = p.parse_args(argv)
+    if args.every < 1:
+        p.error("--every must be >= 1")
+    return args
+
+
+def select(snapshots: list[Snapshot], times, every: int) -> list[Snapshot]:
+    if not times:
+        return snapshots[::every]
+    picked = []
+    for t in times:
+        best = min(snapshots, key=lambda s: abs(s.time - t))
+        if best not in picked:
+            picked.append(best)
+    return sorted(picked, key=lambda s: s.time)
+
+
+def spread(items: list, n: int) -> list:
+    """At most n items, evenly spaced, first and last included."""
+    if len(items) <= n:
+        return items
+    return [items[round(k * (len(items) - 1) / (n - 1))] for k in range(n)]
+
+
+class Layout:
+    """Pixel boxes of a figure: one or more domain panels (left to right) and a colour bar."""
+
+    LEFT, RIGHT, TOP, BOTTOM, GAP, BAR_W, BAR_GAP = 64, 120, 56, 52, 32, 22, 18
+
+    def __init__(self, size: tuple[int, int], aspect: float, panels: int):
+        w, h = size
+        avail_w = w - self.LEFT - self.RIGHT - self.GAP * (panels - 1)
+        avail_h = h - self.TOP - self.BOTTOM
+        pw = avail_w / panels
+        if avail_w < 8 * panels or avail_h < 8:
+            raise Fail(f"figure size {w}x{h} is too small for {panels} panel(s)")
+        if pw / avail_h > aspect:
+            dh, dw = avail_h, max(1, round(avail_h * aspect))
+        else:
+            dw, dh = max(1, int(pw)), max(1, round(int(pw) / aspect))
+        self.size, self.domain_px = (w, h), (dw, dh)
+        used_w = panels * dw + (panels - 1) * self.GAP
+        x0 = self.LEFT + (avail_w + self.GAP * (panels - 1) - used_w) // 2
+        y0 = self.BOTTOM + (avail_h - dh) // 2  # from the bottom, matplotlib convention
+        self.panels = [(x0 + k * (dw + self.GAP), y0) for k in range(panels)]
+        self.bar = (x0 + used_w + self.BAR_GAP, y0, self.BAR_W, dh)
+
+    def frac(self, x, y, bw, bh):
+        w, h = self.size
+        return [x / w, y / h, bw / w, bh / h]
+
+
+def domain_bounds(case: dict, first_mesh) -> tuple[float, float, float, float]:
+    try:
+        (x0, y0), (x1, y1) = case["mesh"]["domain"]
+        return float(x0), float(x1), float(y0), float(y1)
+    except (KeyError, TypeError, ValueError):
+        b = first_mesh.bounds
+        return b[0], b[1], b[2], b[3]
+
+
+def colour_range(case: dict, first_mesh, field: str) -> tuple[float, float]:
+    fluid = case.get("fluid", {}) if isinstance(case, dict) else {}
+    if field == "density" and "rho_light" in fluid and "rho_heavy" in fluid:
+        lo, hi = sorted((float(fluid["rho_light"]), float(fluid["rho_heavy"])))
+    else:
+        lo, hi = (float(v) for v in first_mesh.get_data_range(field))
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise Fail("density range is not finite")
+    if hi <= lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    return lo, hi
+
+
+class DomainRenderer:
+    """Renders density on the domain [x0,x1]x[y0,y1] to images that show exactly the domain."""
+
+    def __init__(self, pv, bounds, clim, field):
+        self.pv, self.bounds, self.clim, self.field = pv, bounds, clim, field
+
+    def render(self, kind: str, mesh, size: tuple[int, int]):
+        """An RGB array of `size` (w, h) pixels showing exactly the domain."""
+        pv = self.pv
+        x0, x1, y0, y1 = self.bounds
+        field = self.field
+        if field not in mesh.point_data:
+            raise Fail(f"no point array '{field}' in the {kind} data")
+        pl = pv.Plotter(off_screen=True, window_size=size)
+        try:
+            pl.set_background("white")
+            if kind == "particles":
+                # A PolyData of bare points is much cheaper to draw than 1M VTK_VERTEX cells.
+                cloud = pv.PolyData(mesh.points)
+                cloud.point_data[field] = mesh.point_data[field]
+                actor = pl.add_mesh(cloud, scalars=field, cmap=CMAP, clim=self.clim,
+                                    style="points", point_size=1, lighting=False,
+                                    render_points_as_spheres=False, show_scalar_bar=False)
+            else:
+                actor = pl.add_mesh(mesh, scalars=field, cmap=CMAP, clim=self.clim,
+                                    lighting=False, show_scalar_bar=False,
+                                    interpolate_before_map=True)
+            cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+            pl.camera_position = [(cx, cy, 10.0 * max(x1 - x0, y1 - y0)), (cx, cy, 0.0), (0, 1, 0)]
+            pl.camera.parallel_projection = True
+            pl.camera.parallel_scale = (y1 - y0) / 2
+            pl.renderer.ResetCameraClippingRange()
+            if kind == "particles":
+                # Square points big enough to leave few holes: 2.5x the mean spacing in
+                # pixels (a pixel stays uncovered with probability ~exp(-6)).
+                spacing = math.sqrt(size[0] * size[1] / max(1, mesh.n_points))
+                actor.prop.point_size = min(12, max(1, math.ceil(2.5 * spacing)))
+            pl.render()
+            return pl.screenshot(return_img=True)
+        finally:
+            pl.close()
+
+
+def draw_figure(plt, layout: Layout, panels, bounds, clim, titles, suptitle, out: Path,
+                field: str = "density"):
+    """One PNG: the domain images (pixel exact), axes in domain units, a colour bar."""
+    import matplotlib as mpl
+
+    x0, x1, y0, y1 = bounds
+    w, h = layout.size
+    fig = plt.figure(figsize=(w / 100, h / 100), dpi=100)
+    dw, dh = layout.domain_px
+    for k, ((px, py), img, title) in enumerate(zip(layout.panels, panels, titles)):
+        ax = fig.add_axes(layout.frac(px, py, dw, dh))
+        ax.imshow(img, extent=(x0, x1, y0, y1), origin="upper", interpolation="nearest",
+                  aspect="auto")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_title(title, fontsize=11)
+        ax.set_xlabel("x")
+        ax.set_xticks([x0, (x0 + x1) / 2, x1])
+        ax.xaxis.set_major_formatter(mpl.ticker.FormatStrFormatter("%g"))
+        if k == 0:
+            ax.set_ylabel("y")
+        else:
+            ax.tick_params(labelleft=False)
+    cax = fig.add_axes(layout.frac(*layout.bar))
+    sm = mpl.cm.ScalarMappable(norm=mpl.colors.Normalize(*clim), cmap=CMAP)
+    fig.colorbar(sm, cax=cax, label=field)
+    if suptitle:
+        # Just above the panel titles, so a short montage row stays one block.
+        bottom = min(layout.panels[0][1] + dh + 30, h - 24)
+        fig.suptitle(suptitle, fontsize=12, y=bottom / h, va="bottom")
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def resize(image, size: tuple[int, int]):
+    """`image` (RGB array) resampled to `size` (w, h) with a Lanczos filter."""
+    import numpy as np
+    from PIL import Image
+
+    if image.shape[1::-1] == size:
+        return image
+    return np.asarray(Image.fromarray(image).resize(size, Image.Resampling.LANCZOS))
+
+
+def write_gif(frames: list[Path], out: Path):
+    from PIL import Image
+
+    images = [Image.open(f).convert("RGB") for f in frames]
+    pal = [im.quantize(colors=255, method=Image.Quantize.MEDIANCUT) for im in images]
+    pal[0].save(out, save_all=True, append_images=pal[1:], duration=600, loop=0)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    outdir: Path = args.outdir
+    size = parse_size(args.size)
+    montage_size = parse_size(args.montage_size)
+    if not outdir.is_dir():
+        raise Fail(f"{outdir} is not a folder")
+    series = {
+        "particles": read_pvd(outdir / "particles.pvd"),
+        "mesh": read_pvd(outdir / "fields.pvd"),
+    }
+    wanted = ["particles", "mesh"] if args.source == "both" else [args.source]
+    sources = [s for s in wanted if series[s]]
+    if not sources:
+        what = {"particles": "particles.pvd", "mesh": "fields.pvd"}
+        names = " or ".join(what[s] for s in wanted)
+        raise Fail(f"{outdir} has no output to render (no {names} listing existing snapshots)")
+
+    prepare_headless_vtk()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pyvista as pv
+
+    case = read_case(outdir)
+    png = outdir / "png"
+    png.mkdir(exist_ok=True)
+
+    first = pv.read(series["mesh"][0].path if series["mesh"] else series["particles"][0].path)
+    bounds = domain_bounds(case, first)
+    first_src = pv.read(series[sources[0]][0].path)
+    if args.field not in first_src.point_data:
+        raise Fail(f"{series[sources[0]][0].path}: no point array '{args.field}' "
+                   f"(arrays: {', '.join(first_src.point_data.keys()) or 'none'})")
+    clim = colour_range(case, first_src, args.field)
+    del first, first_src
+    x0, x1, y0, y1 = bounds
+    aspect = (x1 - x0) / (y1 - y0)
+    renderer = DomainRenderer(pv, bounds, clim, args.field)
+    single = Layout(size, aspect, 1)
+
+    for kind in sources:
+        chosen = select(series[kind], args.times, args.every)
+        in_montage = [] if args.no_montage else spread(chosen, MONTAGE_PANELS)
+        montage = Layout(montage_size, aspect, len(in_montage)) if in_montage else None
+        montage_images, frames = [], []
+        label = "particles" if kind == "particles" else "mesh"
+        for snap in chosen:
+            start = time.perf_counter()
+            try:
+                mesh = pv.read(snap.path)
+            except Exception as e:  # VTK reader errors surface as various types
+                raise Fail(f"cannot read {snap.path}: {e}") from None
+            image = renderer.render(kind, mesh, single.domain_px)
+            out = png / f"{args.field}_{label}_{snap.tag}.png"
+            what = f"{mesh.n_points} particles" if kind == "particles" else f"{mesh.n_cells} cells"
+            draw_figure(plt, single, [image], bounds, clim,
+                        [f"t = {snap.time:.4g}"], f"{args.field} ({label})", out, args.field)
+            frames.append(out)
+            if snap in in_montage:
+                # Resampled, not rendered again: a second VTK render of 1M points at another
+                # window size costs seconds; the pure-colour regions stay exact.
+                montage_images.append((snap, resize(image, montage.domain_px)))
+            print(f"{out}  ({what}, {time.perf_counter() - start:.2f} s)")
+            del mesh
+        if montage is not None:
+            prefix = "" if args.field == "density" else f"{args.field}_"
+            name = f"{prefix}montage.png" if kind == sources[0] else f"{prefix}montage_{label}.png"
+            draw_figure(plt, montage, [img for _, img in montage_images], bounds, clim,
+                        [f"t = {s.time:.4g}" for s, _ in montage_images],
+                        f"{args.field} ({label})", png / name, args.field)
+            print(png / name)
+        if args.gif and frames:
+            gif = png / f"{args.field}_{label}.gif"
+            write_gif(frames, gif)
+            print(gif)
+    return 0
+
+
+if __name__ == "__main__":
+    run_main(lambda: main(sys.argv[1:]))
