@@ -8,9 +8,12 @@
 //! Layers (arrows point down): `app` → `flow` → {`projection`, `stokes`, `particles`} → `fem` →
 //! `mesh`; `linalg` and `io` are leaves.
 
+pub mod app;
 pub mod fem;
+pub mod flow;
 pub mod io;
 pub mod linalg;
 pub mod mesh;
 pub mod particles;
 pub mod projection;
+pub mod stokes;

@@ -1,1 +1,163 @@
-fn main(){}
+//! The `pmflow` command line: parses arguments, calls the `app` layer, maps errors to exit
+//! codes (0 success, 1 failed run, 2 invalid input) and prints one-line messages.
+
+use clap::{Parser, Subcommand};
+use pmflow::app::{self, AppError, Model, RunOptions};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "pmflow",
+    version,
+    about = "Particle–mesh simulation of incompressible two-phase flow (PDE-constrained HDG projection + HDG Stokes)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a case and write its output folder.
+    Run {
+        /// Case file (TOML).
+        case: PathBuf,
+        /// Output folder (default output/<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a case key: --set mesh.cells=[16,64].
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Continue the run in this output folder from its checkpoint.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
+        /// No progress display.
+        #[arg(long)]
+        quiet: bool,
+        /// Write into a non-empty output folder.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Refinement study (prints a table, writes DIR/convergence.csv).
+    Convergence {
+        /// Case file with a [convergence] table.
+        case: PathBuf,
+        /// Output folder (default output/<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override a case key.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Validate a case file and print the resolved configuration.
+    Check {
+        /// Case file.
+        case: PathBuf,
+        /// Override a case key.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    match dispatch(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+fn dispatch(command: Command) -> Result<(), AppError> {
+    match command {
+        Command::Check { case, set } => {
+            let loaded = app::load_case(&case, &set)?;
+            print!("{}", toml::to_string(&loaded.config).expect("serialisable"));
+            Ok(())
+        }
+        Command::Run {
+            case,
+            out,
+            set,
+            resume,
+            quiet,
+            force,
+        } => {
+            let loaded = app::load_case(&case, &set)?;
+            let opts = RunOptions { out, quiet, force };
+            if resume.is_some() {
+                return Err(AppError::Input(
+                    "--resume is not supported for this model yet".into(),
+                ));
+            }
+            match loaded.config.model {
+                Model::ScalarTransport => {
+                    let r = app::scalar::run_scalar(&loaded.config, &opts)?;
+                    if !quiet {
+                        println!(
+                            "{} steps, {} cells, {} particles: L2 error {:.3e}, max eq.(14) residual {:.1e}, global mass error {:.1e}, {:.2} s",
+                            r.steps, r.cells, r.particles, r.l2_error, r.max_local_residual, r.global_mass_error, r.wall_s
+                        );
+                    }
+                    Ok(())
+                }
+                Model::TwoPhase => Err(AppError::Input(
+                    "model `two_phase` is not available yet".into(),
+                )),
+            }
+        }
+        Command::Convergence { case, out, set } => {
+            let loaded = app::load_case(&case, &set)?;
+            let opts = RunOptions {
+                out,
+                quiet: false,
+                force: true,
+            };
+            let dir = opts.out_dir(&loaded.config);
+            println!(
+                "{:>2} {:>7} {:>9} {:>9} {:>10} {:>6} {:>10} {:>10} {:>8}",
+                "k",
+                "cells",
+                "dt",
+                "particles",
+                "L2 error",
+                "rate",
+                "eq.(14)",
+                "mass err",
+                "wall s"
+            );
+            let rows = app::scalar::convergence_scalar(&loaded.config, |r| {
+                let rate = if r.rate.is_nan() {
+                    "–".to_string()
+                } else {
+                    format!("{:.2}", r.rate)
+                };
+                println!(
+                    "{:>2} {:>7} {:>9.5} {:>9} {:>10.3e} {:>6} {:>10.1e} {:>10.1e} {:>8.2}",
+                    r.k,
+                    r.cells,
+                    r.dt,
+                    r.particles,
+                    r.l2_error,
+                    rate,
+                    r.local_mass_residual,
+                    r.global_mass_error,
+                    r.wall_s
+                );
+            })?;
+            app::scalar::write_convergence_csv(&dir, &rows)?;
+            println!("wrote {}", dir.join("convergence.csv").display());
+            Ok(())
+        }
+    }
+}

@@ -62,7 +62,9 @@ impl LagrangeTriangle {
             let (a, b) = exponents[m];
             nodes[i][0].powi(a as i32) * nodes[i][1].powi(b as i32)
         });
-        let inv = v.try_inverse().expect("Vandermonde matrix of Lagrange nodes is invertible");
+        let inv = v
+            .try_inverse()
+            .expect("Vandermonde matrix of Lagrange nodes is invertible");
         // phi_i(x) = sum_m inv[m, i] x^m
         let mut coeffs = vec![0.0; n * n];
         for i in 0..n {
@@ -126,8 +128,16 @@ impl LagrangeTriangle {
         let mut dx = [0.0; MAX_BASIS];
         let mut dy = [0.0; MAX_BASIS];
         for (m, &(a, b)) in self.exponents.iter().enumerate() {
-            dx[m] = if a > 0 { a as f64 * px[a - 1] * py[b] } else { 0.0 };
-            dy[m] = if b > 0 { b as f64 * px[a] * py[b - 1] } else { 0.0 };
+            dx[m] = if a > 0 {
+                a as f64 * px[a - 1] * py[b]
+            } else {
+                0.0
+            };
+            dy[m] = if b > 0 {
+                b as f64 * px[a] * py[b - 1]
+            } else {
+                0.0
+            };
         }
         for i in 0..n {
             let c = &self.coeffs[i * n..(i + 1) * n];
@@ -195,7 +205,9 @@ mod tests {
                 b.eval_into(x, &mut phi);
                 b.grad_into(x, &mut g);
                 let s: f64 = phi[..n].iter().sum();
-                let gs = g[..n].iter().fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
+                let gs = g[..n]
+                    .iter()
+                    .fold([0.0, 0.0], |a, v| [a[0] + v[0], a[1] + v[1]]);
                 assert!((s - 1.0).abs() < 1e-13);
                 assert!(gs[0].abs() < 1e-12 && gs[1].abs() < 1e-12);
             }

@@ -89,7 +89,14 @@ impl DgField {
 
     /// Value at physical point `x` using the polynomial of host cell `c` (algorithm.md §4).
     #[inline]
-    pub fn eval(&self, mesh: &Mesh, basis: &LagrangeTriangle, c: usize, x: [f64; 2], out: &mut [f64]) {
+    pub fn eval(
+        &self,
+        mesh: &Mesh,
+        basis: &LagrangeTriangle,
+        c: usize,
+        x: [f64; 2],
+        out: &mut [f64],
+    ) {
         let xi = mesh.cell_geometry(c).to_reference(x);
         self.eval_reference(basis, c, xi, out);
     }

@@ -103,7 +103,10 @@ mod tests {
                     .zip(&r.weights)
                     .map(|(x, w)| w * x.powi(p as i32))
                     .sum();
-                assert!((q - 1.0 / (p + 1) as f64).abs() < 1e-14, "deg {degree} p {p}");
+                assert!(
+                    (q - 1.0 / (p + 1) as f64).abs() < 1e-14,
+                    "deg {degree} p {p}"
+                );
             }
         }
     }

@@ -69,7 +69,14 @@ pub struct SaddleFactor {
 impl SaddleFactor {
     /// Factorises `K` from `a` (`n × n`, row-major, only read) and `b` (`n × m`, row-major).
     /// `tol` is the relative pivot tolerance for both Cholesky factorisations.
-    pub fn factor(&mut self, a: &[f64], b: &[f64], n: usize, m: usize, tol: f64) -> Result<(), LinalgError> {
+    pub fn factor(
+        &mut self,
+        a: &[f64],
+        b: &[f64],
+        n: usize,
+        m: usize,
+        tol: f64,
+    ) -> Result<(), LinalgError> {
         self.n = n;
         self.m = m;
         self.l.clear();

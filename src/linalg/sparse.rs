@@ -11,6 +11,9 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
+/// Systems with at least this many unknowns are factorised with rayon-parallel kernels.
+const PARALLEL_FACTOR_MIN_DOFS: usize = 150_000;
+
 /// Column-compressed pattern of an assembled (condensed) system plus, for every cell, the index
 /// into the value array of each entry of its local `d × d` matrix.
 ///
@@ -205,7 +208,12 @@ impl ScatterPlan {
     }
 
     /// Finishes a constrained assembly: unit diagonal and `rhs = g` on constrained dofs.
-    pub fn finish_constraints(&self, constraints: &Constraints, values: &mut [f64], rhs: &mut [f64]) {
+    pub fn finish_constraints(
+        &self,
+        constraints: &Constraints,
+        values: &mut [f64],
+        rhs: &mut [f64],
+    ) {
         for d in 0..self.num_dofs {
             if constraints.fixed[d] {
                 values[self.diagonal[d]] = constraints.diagonal;
@@ -302,13 +310,20 @@ impl SymmetricSolver {
             Default::default(),
         )
         .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-        let par = Par::rayon(0);
+        // Sequential faer kernels measured faster than rayon-parallel ones for the condensed
+        // systems of this project on 2 cores (the cell loops around them are parallel).
+        let par = if plan.num_dofs >= PARALLEL_FACTOR_MIN_DOFS {
+            Par::rayon(0)
+        } else {
+            Par::Seq
+        };
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(2, par),
         ]);
-        let mem = MemBuffer::try_new(req).map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        let mem =
+            MemBuffer::try_new(req).map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
         let pattern = SymbolicSparseColMat::new_checked(
             plan.num_dofs,
             plan.num_dofs,
@@ -411,7 +426,14 @@ mod tests {
         let mut values = plan.zero_values();
         let mut rhs = vec![0.0; n];
         for c in 0..n - 1 {
-            plan.add_cell(c, &[1.1, -1.0, -1.0, 1.1], &[1.0, 1.0], None, &mut values, &mut rhs);
+            plan.add_cell(
+                c,
+                &[1.1, -1.0, -1.0, 1.1],
+                &[1.0, 1.0],
+                None,
+                &mut values,
+                &mut rhs,
+            );
         }
         (plan, values)
     }
@@ -446,7 +468,14 @@ mod tests {
         let mut values = plan.zero_values();
         let mut rhs = vec![0.0; n];
         for c in 0..n - 1 {
-            plan.add_cell(c, &[-1.0, 0.0, 0.0, -1.0], &[0.0, 0.0], None, &mut values, &mut rhs);
+            plan.add_cell(
+                c,
+                &[-1.0, 0.0, 0.0, -1.0],
+                &[0.0, 0.0],
+                None,
+                &mut values,
+                &mut rhs,
+            );
         }
         let mut s = SymmetricSolver::analyse(&plan, Factorization::Cholesky).unwrap();
         assert!(s.factor(&values).is_err());

@@ -546,7 +546,13 @@ mod tests {
 
     #[test]
     fn outward_normals_sum_to_zero() {
-        let m = rectangle([[0.0, 0.0], [1.0, 1.0]], [3, 3], Diagonal::Crossed, [false; 2]).unwrap();
+        let m = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [3, 3],
+            Diagonal::Crossed,
+            [false; 2],
+        )
+        .unwrap();
         for c in 0..m.num_cells() {
             let mut s = [0.0; 2];
             for fg in m.facet_geometry(c) {
@@ -559,7 +565,13 @@ mod tests {
 
     #[test]
     fn periodic_identification() {
-        let m = rectangle([[0.0, 0.0], [1.0, 1.0]], [4, 5], Diagonal::Right, [true, true]).unwrap();
+        let m = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [4, 5],
+            Diagonal::Right,
+            [true, true],
+        )
+        .unwrap();
         // bi-periodic: facets = E - (boundary facets)/2, vertices = 4*5
         assert_eq!(m.num_vertex_indices(), 20);
         let nb = 2 * (4 + 5);

@@ -176,7 +176,13 @@ mod tests {
 
     fn rotation_error(tableau: &ButcherTableau, dt: f64) -> f64 {
         // algorithm.md §10.1: u = π(−(y−0.5), x−0.5) represented exactly in DG P1
-        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [10, 10], Diagonal::Right, [false; 2]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [10, 10],
+            Diagonal::Right,
+            [false; 2],
+        )
+        .unwrap();
         let basis = LagrangeTriangle::new(1);
         let pi = std::f64::consts::PI;
         let field = DgField::interpolate(&mesh, &basis, 2, |x, out| {
@@ -213,14 +219,24 @@ mod tests {
                 .windows(2)
                 .map(|w| (w[0] / w[1]).log2())
                 .fold(f64::NEG_INFINITY, f64::max);
-            assert!(best > min_rate, "stages {} errors {errs:?} best rate {best}", tab.stages());
+            assert!(
+                best > min_rate,
+                "stages {} errors {errs:?} best rate {best}",
+                tab.stages()
+            );
         }
     }
 
     #[test]
     fn periodic_translation_recovers_positions() {
         // algorithm.md §10.3: u = (1, 1), dt = 0.05, t = 1 on the bi-periodic unit square
-        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [8, 8], Diagonal::Right, [true, true]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [8, 8],
+            Diagonal::Right,
+            [true, true],
+        )
+        .unwrap();
         let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
         let mut p = Particles::new(mesh.num_cells());
         let mut rng = crate::particles::Rng::new(3);
@@ -233,7 +249,15 @@ mod tests {
         for tab in [ButcherTableau::EULER, ButcherTableau::RK3] {
             let mut q = p.clone();
             for _ in 0..20 {
-                advect(&mesh, &tracker, &mut q, &ConstantVelocity([1.0, 1.0]), 0.05, &tab).unwrap();
+                advect(
+                    &mesh,
+                    &tracker,
+                    &mut q,
+                    &ConstantVelocity([1.0, 1.0]),
+                    0.05,
+                    &tab,
+                )
+                .unwrap();
             }
             assert_eq!(q.len(), 500);
             let mut a: Vec<[f64; 2]> = q.x.clone();
@@ -244,10 +268,15 @@ mod tests {
             for (u, v) in a.iter().zip(&b) {
                 let d0 = (u[0] - v[0]).abs();
                 let d1 = (u[1] - v[1]).abs();
-                assert!(d0.min(1.0 - d0) < 1e-10 && d1.min(1.0 - d1) < 1e-10, "{u:?} vs {v:?}");
+                assert!(
+                    d0.min(1.0 - d0) < 1e-10 && d1.min(1.0 - d1) < 1e-10,
+                    "{u:?} vs {v:?}"
+                );
             }
             for (i, x) in q.x.iter().enumerate() {
-                let l = crate::mesh::barycentric(mesh.cell_geometry(q.cell[i] as usize).to_reference(*x));
+                let l = crate::mesh::barycentric(
+                    mesh.cell_geometry(q.cell[i] as usize).to_reference(*x),
+                );
                 assert!(l.iter().all(|v| *v > -1e-10));
             }
         }
@@ -256,20 +285,41 @@ mod tests {
     #[test]
     fn open_boundary_test() {
         // particles in [0.955,1]×[0.45,0.55], u = (1,1), dt = 0.05, right wall open
-        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [20, 20], Diagonal::Right, [false; 2]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [20, 20],
+            Diagonal::Right,
+            [false; 2],
+        )
+        .unwrap();
         let mut b = [ParticleBoundary::Closed; 4];
         b[1] = ParticleBoundary::Open;
         let tracker = Tracker::new(&mesh, b);
         let mut p = Particles::new(mesh.num_cells());
         for i in 0..10 {
             for j in 0..10 {
-                let x = [0.955 + 0.045 * (i as f64 + 0.5) / 10.0, 0.45 + 0.1 * (j as f64 + 0.5) / 10.0];
+                let x = [
+                    0.955 + 0.045 * (i as f64 + 0.5) / 10.0,
+                    0.45 + 0.1 * (j as f64 + 0.5) / 10.0,
+                ];
                 p.push(x, tracker.locator.find(&mesh, x).unwrap());
             }
         }
-        for tab in [ButcherTableau::EULER, ButcherTableau::RK2, ButcherTableau::RK3] {
+        for tab in [
+            ButcherTableau::EULER,
+            ButcherTableau::RK2,
+            ButcherTableau::RK3,
+        ] {
             let mut q = p.clone();
-            advect(&mesh, &tracker, &mut q, &ConstantVelocity([1.0, 1.0]), 0.05, &tab).unwrap();
+            advect(
+                &mesh,
+                &tracker,
+                &mut q,
+                &ConstantVelocity([1.0, 1.0]),
+                0.05,
+                &tab,
+            )
+            .unwrap();
             assert_eq!(q.len(), 0);
         }
     }

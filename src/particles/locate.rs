@@ -163,7 +163,13 @@ impl Tracker {
     /// Moves a point from `x` (in the closure of `cell`) along the straight displacement `d`,
     /// crossing facets: interior facets change the host cell, periodic facets also translate
     /// the point, closed walls reflect the remaining displacement and open walls end the path.
-    pub fn track(&self, mesh: &Mesh, mut cell: usize, mut x: [f64; 2], mut d: [f64; 2]) -> TrackResult {
+    pub fn track(
+        &self,
+        mesh: &Mesh,
+        mut cell: usize,
+        mut x: [f64; 2],
+        mut d: [f64; 2],
+    ) -> TrackResult {
         const MAX_CROSSINGS: usize = 10_000;
         for _ in 0..MAX_CROSSINGS {
             if d[0] == 0.0 && d[1] == 0.0 {
@@ -244,7 +250,13 @@ mod tests {
 
     #[test]
     fn locator_finds_every_centroid() {
-        let mesh = rectangle([[0.0, 0.0], [2.0, 1.0]], [7, 5], Diagonal::Crossed, [false; 2]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [2.0, 1.0]],
+            [7, 5],
+            Diagonal::Crossed,
+            [false; 2],
+        )
+        .unwrap();
         let loc = CellLocator::new(&mesh);
         for c in 0..mesh.num_cells() {
             let x = mesh.cell_geometry(c).to_physical([1.0 / 3.0, 1.0 / 3.0]);
@@ -256,7 +268,13 @@ mod tests {
     #[test]
     fn closed_wall_reflection_unit_test() {
         // algorithm.md §10.3: particle at (0.975, 0.475), u = (1, 0), dt = 0.05, closed right wall
-        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [10, 10], Diagonal::Right, [false; 2]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [10, 10],
+            Diagonal::Right,
+            [false; 2],
+        )
+        .unwrap();
         let tr = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
         let x0 = [0.975, 0.475];
         let c0 = tr.locator.find(&mesh, x0).unwrap();
@@ -272,7 +290,13 @@ mod tests {
 
     #[test]
     fn open_wall_removes() {
-        let mesh = rectangle([[0.0, 0.0], [1.0, 1.0]], [10, 10], Diagonal::Right, [false; 2]).unwrap();
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [10, 10],
+            Diagonal::Right,
+            [false; 2],
+        )
+        .unwrap();
         let mut b = [ParticleBoundary::Closed; 4];
         b[1] = ParticleBoundary::Open;
         let tr = Tracker::new(&mesh, b);

@@ -7,7 +7,9 @@ pub mod rng;
 pub mod seed;
 pub mod store;
 
-pub use advect::{advect, AdvectReport, ButcherTableau, ConstantVelocity, DgVelocity, VelocityField};
+pub use advect::{
+    advect, AdvectReport, ButcherTableau, ConstantVelocity, DgVelocity, VelocityField,
+};
 pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
 pub use rng::Rng;
 pub use store::{Particles, PropertyId};

@@ -51,7 +51,14 @@ pub fn project_bounded_l2(
 
 /// Exact solution of `min ½ xᵀ A x − bᵀ x`, `lo ≤ x ≤ hi`, `A` SPD (`n ≤ MAX_BASIS`), by a
 /// primal active-set method started from the clipped unconstrained minimiser.
-pub(crate) fn box_qp(a: &[f64], b: &[f64], n: usize, lo: f64, hi: f64, x: &mut [f64]) -> Result<(), ()> {
+pub(crate) fn box_qp(
+    a: &[f64],
+    b: &[f64],
+    n: usize,
+    lo: f64,
+    hi: f64,
+    x: &mut [f64],
+) -> Result<(), ()> {
     // unconstrained minimiser, clipped
     let mut l = [0.0; MAX_BASIS * MAX_BASIS];
     l[..n * n].copy_from_slice(a);

@@ -49,7 +49,9 @@ pub enum ProjectionError {
         degree: usize,
     },
     /// The particles of a cell lie on a common zero set of a `P_k` polynomial (e.g. collinear).
-    #[error("cell {cell}: its {found} particles do not determine a P{degree} fit (e.g. collinear)")]
+    #[error(
+        "cell {cell}: its {found} particles do not determine a P{degree} fit (e.g. collinear)"
+    )]
     NotUnisolvent {
         /// Cell index.
         cell: usize,

@@ -125,6 +125,7 @@ pub struct PdeProjection {
     condensed_rhs: Vec<f64>,
     back_y: Vec<f64>,
     back_z: Vec<f64>,
+    last_timings: ProjectionTimings,
 }
 
 /// Per-thread scratch of the cell kernel.
@@ -139,7 +140,11 @@ struct Scratch {
 
 impl PdeProjection {
     /// Builds the projection for `DG P_k` on `mesh`.
-    pub fn new(mesh: &Mesh, k: usize, params: PdeProjectionParams) -> Result<Self, ProjectionError> {
+    pub fn new(
+        mesh: &Mesh,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<Self, ProjectionError> {
         let basis = LagrangeTriangle::new(k);
         let facet_basis = LagrangeInterval { degree: k };
         let cell_tables = CellTables::new(&basis, 3 * k);
@@ -158,6 +163,7 @@ impl PdeProjection {
             condensed_rhs: Vec::new(),
             back_y: vec![0.0; nc * (n + 1) * nfd],
             back_z: Vec::new(),
+            last_timings: ProjectionTimings::default(),
             basis,
             trace,
             cell_tables,
@@ -170,6 +176,16 @@ impl PdeProjection {
     /// Polynomial degree `k`.
     pub fn degree(&self) -> usize {
         self.basis.degree
+    }
+
+    /// Phase timings of the last [`PdeProjection::project`] call.
+    pub fn last_timings(&self) -> ProjectionTimings {
+        self.last_timings
+    }
+
+    /// Stored entries of the Cholesky factor of the condensed matrix.
+    pub fn factor_nnz(&self) -> usize {
+        self.solver.factor_nnz()
     }
 
     /// Number of global (facet) unknowns.
@@ -196,7 +212,12 @@ impl PdeProjection {
                             Advection::Constant(a) => *a,
                             Advection::Cell { basis, field } => {
                                 let mut u = [0.0; 2];
-                                field.eval_reference(basis, c, ft.reference_point(j, fg, q), &mut u);
+                                field.eval_reference(
+                                    basis,
+                                    c,
+                                    ft.reference_point(j, fg, q),
+                                    &mut u,
+                                );
                                 u
                             }
                             Advection::Trace { space, values } => {
@@ -252,7 +273,12 @@ impl PdeProjection {
         self.condensed_rhs.resize(nc * nfd * dim, 0.0);
         self.back_z.resize(nc * nl * dim, 0.0);
         let nq = self.facet_tables.num_points();
-        let (ct, ft, basis, flux) = (&self.cell_tables, &self.facet_tables, &self.basis, &self.flux);
+        let (ct, ft, basis, flux) = (
+            &self.cell_tables,
+            &self.facet_tables,
+            &self.basis,
+            &self.flux,
+        );
         self.condensed
             .par_chunks_mut(nfd * nfd)
             .zip(self.condensed_rhs.par_chunks_mut(nfd * dim))
@@ -265,7 +291,8 @@ impl PdeProjection {
                 s.c.resize(nl * nfd, 0.0);
                 s.col.resize(nl.max(nfd), 0.0);
                 let mut qp = [0.0; MAX_BASIS * 2];
-                let found = particle_contributions(mesh, basis, &input.particles, c, &mut s.a, &mut qp);
+                let found =
+                    particle_contributions(mesh, basis, &input.particles, c, &mut s.a, &mut qp);
                 if found < n {
                     return Err(ProjectionError::TooFewParticles {
                         cell: c,
@@ -389,7 +416,8 @@ impl PdeProjection {
                 }
                 let col = &mut rhs[comp * nd..(comp + 1) * nd];
                 if comp == 0 {
-                    self.plan.add_cell(c, sc, &lrhs, input.dirichlet, &mut values, col);
+                    self.plan
+                        .add_cell(c, sc, &lrhs, input.dirichlet, &mut values, col);
                 } else {
                     self.plan.add_cell_rhs(c, sc, &lrhs, input.dirichlet, col);
                 }
@@ -439,23 +467,32 @@ impl PdeProjection {
                 }
             });
         let mut multiplier = vec![0.0; nc * dim];
-        multiplier.par_chunks_mut(dim).enumerate().for_each(|(c, out)| {
-            let dofs = trace.cell_dofs(c);
-            let y = &by[(c * nl + n) * nfd..(c * nl + n + 1) * nfd];
-            let z = &bz[(c * nl + n) * dim..(c * nl + n + 1) * dim];
-            for comp in 0..dim {
-                let mut v = z[comp];
-                for (col, &d) in dofs.iter().enumerate() {
-                    v -= y[col] * facet_values[comp * nd + d as usize];
+        multiplier
+            .par_chunks_mut(dim)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let dofs = trace.cell_dofs(c);
+                let y = &by[(c * nl + n) * nfd..(c * nl + n + 1) * nfd];
+                let z = &bz[(c * nl + n) * dim..(c * nl + n + 1) * dim];
+                for comp in 0..dim {
+                    let mut v = z[comp];
+                    for (col, &d) in dofs.iter().enumerate() {
+                        v -= y[col] * facet_values[comp * nd + d as usize];
+                    }
+                    out[comp] = v;
                 }
-                out[comp] = v;
-            }
-        });
+            });
         if let Some(c) = field.first_non_finite_cell() {
             return Err(ProjectionError::NonFinite { cell: c });
         }
         let balance = self.conservation(mesh, input, &field, &facet_values);
         let t_back = t3.elapsed().as_secs_f64();
+        self.last_timings = ProjectionTimings {
+            assemble: t_assemble,
+            factor: t_factor,
+            solve: t_solve,
+            back_substitute: t_back,
+        };
         Ok(PdeProjectionOutput {
             field,
             facet_values,
@@ -543,7 +580,10 @@ impl PdeProjection {
             })
             .reduce(Balance::default, |a, b| Balance {
                 residual: a.residual + b.residual,
-                boundary_flux: [a.boundary_flux[0] + b.boundary_flux[0], a.boundary_flux[1] + b.boundary_flux[1]],
+                boundary_flux: [
+                    a.boundary_flux[0] + b.boundary_flux[0],
+                    a.boundary_flux[1] + b.boundary_flux[1],
+                ],
                 integral: [a.integral[0] + b.integral[0], a.integral[1] + b.integral[1]],
             })
             .finish()

@@ -1,0 +1,641 @@
+//! Case files (TOML): typed configuration with `deny_unknown_fields` everywhere, `--set`
+//! overrides by dotted path, and validation that names the offending key (design.md §5.5, §6).
+
+use crate::mesh::Diagonal;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A configuration error; always names the file or option and, where known, the key.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The case file cannot be read.
+    #[error("{}: cannot read case file: {reason}", path.display())]
+    Read {
+        /// File.
+        path: PathBuf,
+        /// Reason.
+        reason: String,
+    },
+    /// The case file is not valid TOML or does not match the schema.
+    #[error("{}{}: {message}", path.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Parse {
+        /// File.
+        path: PathBuf,
+        /// 1-based line, if known.
+        line: Option<usize>,
+        /// What is wrong (names the key).
+        message: String,
+    },
+    /// A `--set KEY=VALUE` option is malformed or does not match the schema.
+    #[error("--set {option}: {message}")]
+    Override {
+        /// The option as given.
+        option: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is out of range or inconsistent.
+    #[error("{}: key `{key}`: {message}", path.display())]
+    Invalid {
+        /// File.
+        path: PathBuf,
+        /// Dotted key.
+        key: String,
+        /// What is allowed.
+        message: String,
+    },
+}
+
+/// Which model a case runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Model {
+    /// Passive scalar transport with a constant velocity (translating pulse).
+    #[default]
+    ScalarTransport,
+    /// Two-phase incompressible flow (Rayleigh–Taylor).
+    TwoPhase,
+}
+
+/// The whole case.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseConfig {
+    /// Case name; default output folder `output/<name>`.
+    pub name: String,
+    /// Model (default `scalar_transport`).
+    #[serde(default)]
+    pub model: Model,
+    /// Mesh.
+    pub mesh: MeshConfig,
+    /// Discretisation.
+    #[serde(default)]
+    pub discretisation: DiscretisationConfig,
+    /// PDE-constrained projection parameters.
+    #[serde(default)]
+    pub projection: ProjectionConfig,
+    /// Particles.
+    #[serde(default)]
+    pub particles: ParticlesConfig,
+    /// Time stepping.
+    pub time: TimeConfig,
+    /// Scalar transport set-up (model `scalar_transport`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transport: Option<TransportConfig>,
+    /// Refinement study (`pmflow convergence`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub convergence: Option<ConvergenceConfig>,
+    /// Output.
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+/// `[mesh]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshConfig {
+    /// `[[x0, y0], [x1, y1]]`.
+    pub domain: [[f64; 2]; 2],
+    /// Rectangles per direction `[nx, ny]`.
+    pub cells: [usize; 2],
+    /// Diagonal pattern.
+    #[serde(default = "default_diagonal")]
+    pub diagonal: Diagonal,
+    /// Periodic directions, any of `"x"`, `"y"`.
+    #[serde(default)]
+    pub periodic: Vec<Axis>,
+}
+
+fn default_diagonal() -> Diagonal {
+    Diagonal::Right
+}
+
+/// A coordinate direction.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Axis {
+    /// x
+    X,
+    /// y
+    Y,
+}
+
+impl MeshConfig {
+    /// Periodic flags `[x, y]`.
+    pub fn periodic_flags(&self) -> [bool; 2] {
+        [
+            self.periodic.contains(&Axis::X),
+            self.periodic.contains(&Axis::Y),
+        ]
+    }
+}
+
+/// `[discretisation]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiscretisationConfig {
+    /// Polynomial order `k` of the cell fields (1–3).
+    #[serde(default = "default_k")]
+    pub k: usize,
+}
+
+fn default_k() -> usize {
+    1
+}
+
+impl Default for DiscretisationConfig {
+    fn default() -> Self {
+        DiscretisationConfig { k: default_k() }
+    }
+}
+
+/// `[projection]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProjectionConfig {
+    /// Facet penalty `β` (> 0).
+    #[serde(default = "default_beta")]
+    pub beta: f64,
+    /// `H¹` smoothing `ζ` (≥ 0).
+    #[serde(default)]
+    pub zeta: f64,
+}
+
+fn default_beta() -> f64 {
+    1e-6
+}
+
+impl Default for ProjectionConfig {
+    fn default() -> Self {
+        ProjectionConfig {
+            beta: default_beta(),
+            zeta: 0.0,
+        }
+    }
+}
+
+/// How particles are seeded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// Cell-centred regular lattice with `lattice = [Nx, Ny]` points.
+    Lattice,
+    /// `per_cell` uniform random points in every cell.
+    Random,
+}
+
+/// Particle time integrator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// Forward Euler.
+    Euler,
+    /// Heun.
+    Rk2,
+    /// Ralston's third-order method.
+    Rk3,
+}
+
+impl Integrator {
+    /// The Butcher tableau.
+    pub fn tableau(self) -> crate::particles::ButcherTableau {
+        use crate::particles::ButcherTableau as T;
+        match self {
+            Integrator::Euler => T::EULER,
+            Integrator::Rk2 => T::RK2,
+            Integrator::Rk3 => T::RK3,
+        }
+    }
+}
+
+/// `[particles]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticlesConfig {
+    /// Seeding layout.
+    #[serde(default = "default_layout")]
+    pub layout: Layout,
+    /// Lattice points per direction (`layout = "lattice"`).
+    #[serde(default = "default_lattice")]
+    pub lattice: [usize; 2],
+    /// Particles per cell (`layout = "random"`).
+    #[serde(default = "default_per_cell")]
+    pub per_cell: usize,
+    /// RNG seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Time integrator.
+    #[serde(default = "default_integrator")]
+    pub advection: Integrator,
+}
+
+fn default_layout() -> Layout {
+    Layout::Random
+}
+fn default_lattice() -> [usize; 2] {
+    [60, 60]
+}
+fn default_per_cell() -> usize {
+    20
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_integrator() -> Integrator {
+    Integrator::Rk3
+}
+
+impl Default for ParticlesConfig {
+    fn default() -> Self {
+        ParticlesConfig {
+            layout: default_layout(),
+            lattice: default_lattice(),
+            per_cell: default_per_cell(),
+            seed: default_seed(),
+            advection: default_integrator(),
+        }
+    }
+}
+
+/// `[time]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeConfig {
+    /// Time step (> 0).
+    pub dt: f64,
+    /// End time (≥ 0); the run takes `round(t_end / dt)` steps.
+    pub t_end: f64,
+}
+
+impl TimeConfig {
+    /// Number of steps, `round(t_end / dt)`.
+    pub fn steps(&self) -> usize {
+        (self.t_end / self.dt).round() as usize
+    }
+}
+
+/// Initial scalar field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialScalar {
+    /// `sin(2π x / L_x) sin(2π y / L_y)` on the domain (relative to its origin).
+    SinePulse,
+}
+
+/// `[transport]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransportConfig {
+    /// Constant advective velocity `a`.
+    pub velocity: [f64; 2],
+    /// Initial field.
+    #[serde(default = "default_initial")]
+    pub initial: InitialScalar,
+}
+
+fn default_initial() -> InitialScalar {
+    InitialScalar::SinePulse
+}
+
+/// `[convergence]`: level `i = 0..levels` multiplies `mesh.cells` and `particles.lattice` by
+/// `2^i` and divides `time.dt` by `2^i`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConvergenceConfig {
+    /// Number of refinement levels (≥ 2).
+    pub levels: usize,
+    /// Polynomial orders to study.
+    pub k: Vec<usize>,
+}
+
+/// `[output]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    /// Steps between VTK snapshots (0 = none; the initial and final states are always written
+    /// when > 0).
+    #[serde(default)]
+    pub every: usize,
+    /// Steps between checkpoints (0 = only at the end).
+    #[serde(default)]
+    pub checkpoint_every: usize,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig {
+            every: 0,
+            checkpoint_every: 0,
+        }
+    }
+}
+
+/// A case file with its overrides applied and validated.
+#[derive(Clone, Debug)]
+pub struct LoadedCase {
+    /// The resolved configuration.
+    pub config: CaseConfig,
+    /// The file it came from.
+    pub path: PathBuf,
+}
+
+/// Reads, overrides (`--set KEY=VALUE`) and validates a case file.
+pub fn load_case(path: &Path, overrides: &[String]) -> Result<LoadedCase, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    })?;
+    let config = parse_case(path, &text, overrides)?;
+    validate(path, &config)?;
+    Ok(LoadedCase {
+        config,
+        path: path.to_path_buf(),
+    })
+}
+
+/// Parses case text (with overrides) without validating values.
+pub fn parse_case(
+    path: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<CaseConfig, ConfigError> {
+    if text.trim().is_empty() {
+        return Err(ConfigError::Parse {
+            path: path.to_path_buf(),
+            line: None,
+            message: "the case file is empty".into(),
+        });
+    }
+    // First the file alone, so schema errors point at a line of the file.
+    let parsed: Result<CaseConfig, toml::de::Error> = toml::from_str(text);
+    if let Err(e) = parsed {
+        return Err(parse_error(path, text, &e));
+    }
+    if overrides.is_empty() {
+        return Ok(parsed.expect("checked above"));
+    }
+    let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_error(path, text, &e))?;
+    for option in overrides {
+        apply_override(&mut table, option)?;
+    }
+    CaseConfig::deserialize(toml::Value::Table(table)).map_err(|e| ConfigError::Override {
+        option: overrides.join(" --set "),
+        message: one_line(e.message()),
+    })
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> ConfigError {
+    let line = e
+        .span()
+        .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+    let mut message = one_line(e.message());
+    if let Some(l) = line {
+        // name the table the offending line belongs to
+        let section = text
+            .lines()
+            .take(l)
+            .filter_map(|t| {
+                let t = t.trim();
+                (t.starts_with('[') && t.ends_with(']')).then(|| t.to_string())
+            })
+            .last();
+        let key = text
+            .lines()
+            .nth(l - 1)
+            .and_then(|t| t.split('=').next())
+            .map(|k| k.trim().to_string())
+            .filter(|k| !k.is_empty() && !k.starts_with('['));
+        match (section, key) {
+            (Some(s), Some(k)) => message = format!("{message} (key `{k}` in {s})"),
+            (None, Some(k)) => message = format!("{message} (key `{k}`)"),
+            _ => {}
+        }
+    }
+    ConfigError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    }
+}
+
+/// Applies `KEY=VALUE` (dotted key; VALUE is a TOML value, or a bare string).
+fn apply_override(table: &mut toml::Table, option: &str) -> Result<(), ConfigError> {
+    let err = |message: String| ConfigError::Override {
+        option: option.to_string(),
+        message,
+    };
+    let (key, value) = option
+        .split_once('=')
+        .ok_or_else(|| err("expected KEY=VALUE".into()))?;
+    let key = key.trim();
+    if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
+        return Err(err("empty key".into()));
+    }
+    let value: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        Ok(mut t) => t.remove("v").expect("parsed key"),
+        Err(_) => {
+            let v = value.trim();
+            if v.is_empty() || v.contains(['[', ']', '{', '}', '"', '=']) {
+                return Err(err(format!("`{value}` is not a TOML value")));
+            }
+            toml::Value::String(v.to_string())
+        }
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut t = table;
+    for p in &parts[..parts.len() - 1] {
+        t = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| err(format!("`{p}` is not a table")))?;
+    }
+    t.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+/// Range and consistency checks; the error names the key.
+pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
+    let bad = |key: &str, message: String| {
+        Err(ConfigError::Invalid {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            message,
+        })
+    };
+    if c.name.trim().is_empty() || c.name.contains(['/', '\\']) {
+        return bad(
+            "name",
+            format!("must be a non-empty name without slashes, got `{}`", c.name),
+        );
+    }
+    let [[x0, y0], [x1, y1]] = c.mesh.domain;
+    if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
+        return bad(
+            "mesh.domain",
+            format!(
+                "must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {:?}",
+                c.mesh.domain
+            ),
+        );
+    }
+    if c.mesh.cells[0] == 0 || c.mesh.cells[1] == 0 {
+        return bad(
+            "mesh.cells",
+            format!(
+                "needs at least one cell per direction, got {:?}",
+                c.mesh.cells
+            ),
+        );
+    }
+    if c.mesh.cells[0] * c.mesh.cells[1] > 50_000_000 {
+        return bad("mesh.cells", format!("{:?} is too large", c.mesh.cells));
+    }
+    if !(1..=3).contains(&c.discretisation.k) {
+        return bad(
+            "discretisation.k",
+            format!("must be 1, 2 or 3, got {}", c.discretisation.k),
+        );
+    }
+    if !(c.projection.beta > 0.0 && c.projection.beta.is_finite()) {
+        return bad(
+            "projection.beta",
+            format!("must be > 0, got {}", c.projection.beta),
+        );
+    }
+    if !(c.projection.zeta >= 0.0 && c.projection.zeta.is_finite()) {
+        return bad(
+            "projection.zeta",
+            format!("must be ≥ 0, got {}", c.projection.zeta),
+        );
+    }
+    match c.particles.layout {
+        Layout::Lattice if c.particles.lattice[0] == 0 || c.particles.lattice[1] == 0 => {
+            return bad(
+                "particles.lattice",
+                format!(
+                    "needs at least one point per direction, got {:?}",
+                    c.particles.lattice
+                ),
+            );
+        }
+        Layout::Random if c.particles.per_cell == 0 => {
+            return bad("particles.per_cell", "must be ≥ 1, got 0".into());
+        }
+        _ => {}
+    }
+    if !(c.time.dt > 0.0 && c.time.dt.is_finite()) {
+        return bad("time.dt", format!("must be > 0, got {}", c.time.dt));
+    }
+    if !(c.time.t_end >= 0.0 && c.time.t_end.is_finite()) {
+        return bad("time.t_end", format!("must be ≥ 0, got {}", c.time.t_end));
+    }
+    if c.time.steps() > 100_000_000 {
+        return bad(
+            "time.t_end",
+            format!(
+                "t_end / dt = {:.3e} steps is too many",
+                c.time.t_end / c.time.dt
+            ),
+        );
+    }
+    match c.model {
+        Model::ScalarTransport => {
+            let Some(t) = &c.transport else {
+                return bad(
+                    "transport",
+                    "model `scalar_transport` needs a [transport] table with `velocity`".into(),
+                );
+            };
+            if !t.velocity.iter().all(|v| v.is_finite()) {
+                return bad(
+                    "transport.velocity",
+                    format!("must be finite, got {:?}", t.velocity),
+                );
+            }
+        }
+        Model::TwoPhase => {}
+    }
+    if let Some(conv) = &c.convergence {
+        if conv.levels < 2 || conv.levels > 8 {
+            return bad(
+                "convergence.levels",
+                format!("must be 2–8, got {}", conv.levels),
+            );
+        }
+        if conv.k.is_empty() || conv.k.iter().any(|k| !(1..=3).contains(k)) {
+            return bad(
+                "convergence.k",
+                format!("must be a non-empty list of 1, 2, 3, got {:?}", conv.k),
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PULSE: &str = r#"
+name = "pulse"
+[mesh]
+domain = [[0.0, 0.0], [1.0, 1.0]]
+cells = [8, 8]
+periodic = ["x", "y"]
+[time]
+dt = 0.1
+t_end = 1.0
+[transport]
+velocity = [1.0, 1.0]
+"#;
+
+    #[test]
+    fn parses_and_overrides() {
+        let p = Path::new("x.toml");
+        let c = parse_case(
+            p,
+            PULSE,
+            &["mesh.cells=[16,16]".into(), "mesh.diagonal=crossed".into()],
+        )
+        .unwrap();
+        assert_eq!(c.mesh.cells, [16, 16]);
+        assert_eq!(c.mesh.diagonal, Diagonal::Crossed);
+        validate(p, &c).unwrap();
+    }
+
+    #[test]
+    fn unknown_key_names_line_and_key() {
+        let text = PULSE.replace("cells = [8, 8]", "cels = [8, 8]");
+        let e = parse_case(Path::new("x.toml"), &text, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("x.toml:5") && e.contains("cels") && e.contains("[mesh]"),
+            "{e}"
+        );
+        assert!(!e.contains('\n'));
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let p = Path::new("x.toml");
+        for (set, key) in [
+            ("time.dt=-1.0", "time.dt"),
+            ("discretisation.k=4", "discretisation.k"),
+            ("mesh.cells=[0,4]", "mesh.cells"),
+        ] {
+            let c = parse_case(p, PULSE, &[set.into()]).unwrap();
+            let e = validate(p, &c).unwrap_err().to_string();
+            assert!(e.contains(key), "{e}");
+        }
+        let e = parse_case(p, PULSE, &["mesh.foo=1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("foo"), "{e}");
+    }
+}

@@ -1,0 +1,61 @@
+//! Application layer: case configuration, run loops, output scheduling and the refinement
+//! studies behind the CLI subcommands.
+
+pub mod config;
+pub mod output;
+pub mod progress;
+pub mod scalar;
+
+pub use config::{load_case, CaseConfig, ConfigError, LoadedCase, Model};
+
+use crate::flow::FlowError;
+
+/// Errors surfaced to the CLI; `exit_code` maps them to 2 (bad input) or 1 (failed run).
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    /// Invalid case file or option.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Invalid input that is not part of the case file (output folder, resume folder, ...).
+    #[error("{0}")]
+    Input(String),
+    /// Writing output failed.
+    #[error(transparent)]
+    Io(#[from] crate::io::IoError),
+    /// The run failed numerically.
+    #[error("run failed: {0}")]
+    Flow(#[from] FlowError),
+    /// Setting up the discretisation failed.
+    #[error("{0}")]
+    Setup(String),
+}
+
+impl AppError {
+    /// Process exit code: 2 for bad input, 1 for a run that failed.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            AppError::Config(_) | AppError::Input(_) | AppError::Setup(_) => 2,
+            AppError::Io(_) | AppError::Flow(_) => 1,
+        }
+    }
+}
+
+/// Options shared by the run-like subcommands.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Output folder (default `output/<name>`).
+    pub out: Option<std::path::PathBuf>,
+    /// Suppress the progress display.
+    pub quiet: bool,
+    /// Write into a non-empty output folder.
+    pub force: bool,
+}
+
+impl RunOptions {
+    /// The output folder for `config`.
+    pub fn out_dir(&self, config: &CaseConfig) -> std::path::PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| std::path::Path::new("output").join(&config.name))
+    }
+}

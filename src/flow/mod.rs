@@ -1,0 +1,101 @@
+//! Model steppers: the order of a time step lives here and nowhere else (design.md §3).
+//!
+//! * [`scalar`]: particle transport of a passive scalar with the PDE-constrained projection
+//!   (the seed's translating pulse, algorithm.md §13.1).
+
+pub mod scalar;
+
+use crate::particles::LocateError;
+use crate::projection::ProjectionError;
+
+/// The phases of a time step, for timing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Phase {
+    /// Particle advection and re-sorting.
+    Advect,
+    /// Density (scalar) projection.
+    ProjectDensity,
+    /// Momentum projection.
+    ProjectMomentum,
+    /// Stokes local blocks and condensation.
+    StokesAssemble,
+    /// Stokes factorisation and solve.
+    StokesSolve,
+    /// Particle velocity update.
+    ParticleUpdate,
+    /// Output.
+    Output,
+}
+
+/// Accumulated wall-clock seconds per phase for the current step.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct PhaseTimes {
+    /// Advection.
+    pub advect: f64,
+    /// Density projection.
+    pub project_density: f64,
+    /// Momentum projection.
+    pub project_momentum: f64,
+    /// Stokes assembly.
+    pub stokes_assemble: f64,
+    /// Stokes factorisation + solve.
+    pub stokes_solve: f64,
+    /// Particle update.
+    pub particle_update: f64,
+    /// Output.
+    pub output: f64,
+}
+
+impl PhaseTimes {
+    /// Adds `seconds` to `phase`.
+    pub fn add(&mut self, phase: Phase, seconds: f64) {
+        *match phase {
+            Phase::Advect => &mut self.advect,
+            Phase::ProjectDensity => &mut self.project_density,
+            Phase::ProjectMomentum => &mut self.project_momentum,
+            Phase::StokesAssemble => &mut self.stokes_assemble,
+            Phase::StokesSolve => &mut self.stokes_solve,
+            Phase::ParticleUpdate => &mut self.particle_update,
+            Phase::Output => &mut self.output,
+        } += seconds;
+    }
+    /// Sum of all phases.
+    pub fn total(&self) -> f64 {
+        self.advect
+            + self.project_density
+            + self.project_momentum
+            + self.stokes_assemble
+            + self.stokes_solve
+            + self.particle_update
+            + self.output
+    }
+}
+
+/// A failed time step, with the step number.
+#[derive(Debug, thiserror::Error)]
+pub enum FlowError {
+    /// A projection failed (too few particles, degenerate cell, solver).
+    #[error("step {step}: {source}")]
+    Projection {
+        /// Step (1-based).
+        step: usize,
+        /// Cause.
+        source: ProjectionError,
+    },
+    /// A particle was lost.
+    #[error("step {step}: {source}")]
+    Locate {
+        /// Step (1-based).
+        step: usize,
+        /// Cause.
+        source: LocateError,
+    },
+    /// Any other numerical failure (non-finite values, solver breakdown).
+    #[error("step {step}: {message}")]
+    Numerical {
+        /// Step (1-based).
+        step: usize,
+        /// What happened, naming the cell where known.
+        message: String,
+    },
+}

@@ -1,0 +1,156 @@
+//! Scalar transport `∂_t ψ + ∇·(a ψ) = 0` by particles and the PDE-constrained projection:
+//! each step advects the particles (their values never change) and rebuilds `ψ_h^{n+1}` from
+//! them, constrained by the cell-wise conservation law with `ψ* = ψ_h^n` (algorithm.md §5).
+
+use super::{FlowError, Phase, PhaseTimes};
+use crate::fem::{CellTables, DgField};
+use crate::mesh::Mesh;
+use crate::particles::{advect, ButcherTableau, ConstantVelocity, Particles, PropertyId, Tracker};
+use crate::projection::{
+    cell_integrals, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
+};
+use std::time::Instant;
+
+/// State of a scalar transport run with a constant advective velocity.
+pub struct ScalarTransport {
+    /// The mesh.
+    pub mesh: Mesh,
+    /// Particle tracking.
+    pub tracker: Tracker,
+    /// The particles.
+    pub particles: Particles,
+    /// Particle property holding `ψ_p`.
+    pub value: PropertyId,
+    /// Mesh field `ψ_h^n`.
+    pub psi: DgField,
+    /// Facet field `ψ̄_h^n` of the last projection (empty before the first step).
+    pub psi_bar: Vec<f64>,
+    /// The projection (tables, pattern, symbolic factorisation).
+    pub projection: PdeProjection,
+    /// Advective velocity `a`.
+    pub velocity: [f64; 2],
+    /// Time integrator.
+    pub tableau: ButcherTableau,
+    /// Completed steps.
+    pub step: usize,
+    /// Current time.
+    pub time: f64,
+    mass_tables: CellTables,
+}
+
+/// What one step produced.
+#[derive(Clone, Copy, Debug)]
+pub struct ScalarStepReport {
+    /// Step number (1-based).
+    pub step: usize,
+    /// Time after the step.
+    pub time: f64,
+    /// `∫_Ω ψ_h^{n+1}`.
+    pub mass: f64,
+    /// Seed eq. (14).
+    pub local_residual: f64,
+    /// Flux through the non-periodic boundary over the step, `Δt ∮ (a·n) ψ̄`.
+    pub boundary_flux: f64,
+    /// Smallest nodal value of `ψ_h^{n+1}`.
+    pub psi_min: f64,
+    /// Largest nodal value.
+    pub psi_max: f64,
+    /// Number of particles.
+    pub particles: usize,
+    /// Phase timings of this step.
+    pub times: PhaseTimes,
+}
+
+impl ScalarTransport {
+    /// Sets up the run: `psi` is `ψ_h^0`, `particles` carry `ψ_p` in property `value`.
+    pub fn new(
+        mesh: Mesh,
+        tracker: Tracker,
+        particles: Particles,
+        value: PropertyId,
+        psi: DgField,
+        params: PdeProjectionParams,
+        velocity: [f64; 2],
+        tableau: ButcherTableau,
+    ) -> Result<Self, FlowError> {
+        let k = psi.degree;
+        let projection = PdeProjection::new(&mesh, k, params)
+            .map_err(|source| FlowError::Projection { step: 0, source })?;
+        let mass_tables = CellTables::new(&projection.basis, 2 * k);
+        Ok(ScalarTransport {
+            mesh,
+            tracker,
+            particles,
+            value,
+            psi,
+            psi_bar: Vec::new(),
+            projection,
+            velocity,
+            tableau,
+            step: 0,
+            time: 0.0,
+            mass_tables,
+        })
+    }
+
+    /// `∫_Ω ψ_h`.
+    pub fn mass(&self) -> f64 {
+        self.psi.integral(&self.mesh, &self.mass_tables)[0]
+    }
+
+    /// One step `n → n+1`: advect, then project.
+    pub fn step(&mut self, dt: f64) -> Result<ScalarStepReport, FlowError> {
+        let step = self.step + 1;
+        let mut times = PhaseTimes::default();
+        let t = Instant::now();
+        advect(
+            &self.mesh,
+            &self.tracker,
+            &mut self.particles,
+            &ConstantVelocity(self.velocity),
+            dt,
+            &self.tableau,
+        )
+        .map_err(|source| FlowError::Locate { step, source })?;
+        times.add(Phase::Advect, t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        let old = cell_integrals(&self.mesh, &self.mass_tables, &self.psi);
+        let out = self
+            .projection
+            .project(
+                &self.mesh,
+                &PdeProjectionInput {
+                    particles: ParticleView {
+                        x: &self.particles.x,
+                        offsets: self.particles.offsets(),
+                        values: self.particles.property(self.value),
+                        dim: 1,
+                    },
+                    dt,
+                    old_integrals: &old,
+                    advection: Advection::Constant(self.velocity),
+                    cell_weight: None,
+                    facet_weight: None,
+                    dirichlet: None,
+                },
+            )
+            .map_err(|source| FlowError::Projection { step, source })?;
+        times.add(Phase::ProjectDensity, t.elapsed().as_secs_f64());
+        self.psi = out.field;
+        self.psi_bar = out.facet_values;
+        self.step = step;
+        self.time += dt;
+        let (psi_min, psi_max) = self.psi.min_max();
+        Ok(ScalarStepReport {
+            step,
+            time: self.time,
+            mass: out.weighted_integral[0],
+            local_residual: out.local_residual,
+            boundary_flux: dt * out.boundary_flux[0],
+            psi_min,
+            psi_max,
+            particles: self.particles.len(),
+            times,
+        })
+    }
+}

@@ -1,0 +1,231 @@
+//! Command-line behaviour: bad input exits with code 2 and one line naming the file and key;
+//! valid runs write the contracted outputs (design.md §5).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn pmflow() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pmflow"))
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pmflow-cli-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+const PULSE: &str = include_str!("../cases/pulse.toml");
+
+/// Runs `pmflow check` (or the given args) on `text` and returns (code, stderr).
+fn check_text(dir: &Path, name: &str, text: &str, extra: &[&str]) -> (i32, String) {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    let out = pmflow()
+        .arg("check")
+        .arg(&path)
+        .args(extra)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}
+
+fn assert_input_error(code: i32, stderr: &str, must_contain: &[&str]) {
+    assert_eq!(code, 2, "exit code, stderr: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line expected, got: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for m in must_contain {
+        assert!(stderr.contains(m), "`{m}` missing in: {stderr}");
+    }
+}
+
+#[test]
+fn malformed_case_files_exit_2_naming_file_and_key() {
+    let dir = temp_dir("bad");
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "unknown_key.toml",
+            PULSE.replace("cells = [8, 8]", "cels = [8, 8]"),
+            vec!["unknown_key.toml", "cels"],
+        ),
+        (
+            "unknown_top.toml",
+            format!("{PULSE}\nfoo = 1\n"),
+            vec!["unknown_top.toml", "foo"],
+        ),
+        (
+            "unknown_table.toml",
+            format!("{PULSE}\n[bogus]\nx = 1\n"),
+            vec!["unknown_table.toml", "bogus"],
+        ),
+        (
+            "wrong_type.toml",
+            PULSE.replace("dt = 0.1", "dt = \"fast\""),
+            vec!["wrong_type.toml", "dt"],
+        ),
+        (
+            "k4.toml",
+            PULSE.replace("k = 1\n", "k = 4\n"),
+            vec!["k4.toml", "discretisation.k"],
+        ),
+        (
+            "k0.toml",
+            PULSE.replace("k = 1\n", "k = 0\n"),
+            vec!["k0.toml", "discretisation.k"],
+        ),
+        (
+            "dt0.toml",
+            PULSE.replace("dt = 0.1", "dt = 0.0"),
+            vec!["dt0.toml", "time.dt"],
+        ),
+        (
+            "dtneg.toml",
+            PULSE.replace("dt = 0.1", "dt = -0.1"),
+            vec!["dtneg.toml", "time.dt"],
+        ),
+        (
+            "tneg.toml",
+            PULSE.replace("t_end = 1.0", "t_end = -1.0"),
+            vec!["tneg.toml", "time.t_end"],
+        ),
+        (
+            "cells0.toml",
+            PULSE.replace("cells = [8, 8]", "cells = [0, 8]"),
+            vec!["cells0.toml", "mesh.cells"],
+        ),
+        (
+            "nocells.toml",
+            PULSE.replace("cells = [8, 8]", ""),
+            vec!["nocells.toml", "cells"],
+        ),
+        (
+            "diag.toml",
+            PULSE.replace("diagonal = \"right\"", "diagonal = \"rigth\""),
+            vec!["diag.toml", "rigth"],
+        ),
+        (
+            "beta.toml",
+            PULSE.replace("beta = 1e-6", "beta = 0.0"),
+            vec!["beta.toml", "projection.beta"],
+        ),
+        (
+            "lattice0.toml",
+            PULSE.replace("lattice = [60, 60]", "lattice = [0, 60]"),
+            vec!["lattice0.toml", "particles.lattice"],
+        ),
+        ("empty.toml", String::new(), vec!["empty.toml", "empty"]),
+        (
+            "nottoml.toml",
+            "this is { not toml".to_string(),
+            vec!["nottoml.toml"],
+        ),
+    ];
+    for (name, text, needles) in &cases {
+        let (code, err) = check_text(&dir, name, text, &[]);
+        assert_input_error(code, &err, needles);
+    }
+}
+
+#[test]
+fn missing_file_and_bad_overrides_exit_2() {
+    let out = pmflow()
+        .args(["check", "/nonexistent/case.toml"])
+        .output()
+        .unwrap();
+    assert_input_error(
+        out.status.code().unwrap(),
+        &String::from_utf8_lossy(&out.stderr),
+        &["/nonexistent/case.toml"],
+    );
+    let dir = temp_dir("set");
+    for (set, needle) in [
+        ("mesh.foo=3", "foo"),
+        ("time.dt=abc", "dt"),
+        ("mesh.cells=[8,", "mesh.cells"),
+        ("nokeyvalue", "KEY=VALUE"),
+    ] {
+        let (code, err) = check_text(&dir, "ok.toml", PULSE, &["--set", set]);
+        assert_input_error(code, &err, &[needle]);
+    }
+    let (code, err) = check_text(&dir, "ok.toml", PULSE, &["--set", "mesh.cells=[16,16]"]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn too_few_particles_is_reported_by_cell() {
+    let dir = temp_dir("few");
+    let path = dir.join("few.toml");
+    std::fs::write(
+        &path,
+        PULSE.replace("lattice = [60, 60]", "lattice = [4, 4]"),
+    )
+    .unwrap();
+    let out = pmflow()
+        .arg("run")
+        .arg(&path)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_input_error(
+        out.status.code().unwrap(),
+        &err,
+        &["cell", "needs at least 3"],
+    );
+}
+
+#[test]
+fn pulse_run_writes_diagnostics() {
+    let dir = temp_dir("run");
+    let out_dir = dir.join("out");
+    let out = pmflow()
+        .args([
+            "run",
+            "cases/pulse.toml",
+            "--quiet",
+            "--set",
+            "output.every=5",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(out_dir.join("diagnostics.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "step,time,dt,mass,mass_rel_change,local_mass_residual,psi_min,psi_max,particles,wall_s"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 10);
+    for r in rows {
+        let cols: Vec<&str> = r.split(',').collect();
+        let residual: f64 = cols[5].parse().unwrap();
+        assert!(residual < 1e-13, "{r}");
+    }
+    for f in ["case.toml", "summary.json", "fields.pvd", "particles.pvd"] {
+        assert!(out_dir.join(f).exists(), "{f} missing");
+    }
+    // a second run into the same (now non-empty) folder is refused without --force
+    let again = pmflow()
+        .args(["run", "cases/pulse.toml", "--quiet", "--out"])
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    assert_input_error(
+        again.status.code().unwrap(),
+        &String::from_utf8_lossy(&again.stderr),
+        &["not empty", "--force"],
+    );
+}
