@@ -140,7 +140,7 @@ impl CsvLog {
             }
         }
         if keep < text.len() {
-            atomic_write(path, text[..keep].as_bytes())?;
+            atomic_write(path, &text.as_bytes()[..keep])?;
         }
         let file = OpenOptions::new()
             .append(true)
