@@ -95,13 +95,13 @@ fn dispatch(command: Command) -> Result<(), AppError> {
         } => {
             let loaded = app::load_case(&case, &set)?;
             let opts = RunOptions { out, quiet, force };
-            if resume.is_some() {
-                return Err(AppError::Input(
-                    "--resume is not supported for this model yet".into(),
-                ));
-            }
             match loaded.config.model {
                 Model::ScalarTransport => {
+                    if resume.is_some() {
+                        return Err(AppError::Input(
+                            "--resume is available for two-phase runs only".into(),
+                        ));
+                    }
                     let r = app::scalar::run_scalar(&loaded.config, &opts)?;
                     if !quiet {
                         println!(
@@ -111,9 +111,20 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                     }
                     Ok(())
                 }
-                Model::TwoPhase => Err(AppError::Input(
-                    "model `two_phase` is not available yet".into(),
-                )),
+                Model::TwoPhase => {
+                    let r =
+                        app::two_phase::run_two_phase(&loaded.config, &opts, resume.as_deref())?;
+                    if !quiet {
+                        let l = &r.last;
+                        println!(
+                            "step {} t = {:.4}: mass {:.15e} (max |rel. change| {:.1e}), max eq.(14) {:.1e}, max div u {:.1e}, rho [{:.4}, {:.4}], bubble {:.4}, spike {:.4}; {:.1} s ({:.4} s/step)",
+                            l.step, l.time, l.mass, r.max_mass_rel_change, r.max_local_residual, r.max_div_u,
+                            l.rho_min, l.rho_max, l.bubble_y, l.spike_y, r.wall_s,
+                            r.wall_s / r.steps_done.max(1) as f64
+                        );
+                    }
+                    Ok(())
+                }
             }
         }
         Command::Convergence { case, out, set } => {

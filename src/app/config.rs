@@ -85,6 +85,21 @@ pub struct CaseConfig {
     /// Refinement study (`pmflow convergence`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub convergence: Option<ConvergenceConfig>,
+    /// Fluid properties (model `two_phase`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fluid: Option<FluidConfig>,
+    /// Initial interface (model `two_phase`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interface: Option<InterfaceConfig>,
+    /// Two-phase splitting options (model `two_phase`).
+    #[serde(default)]
+    pub two_phase: TwoPhaseConfig,
+    /// HDG Stokes options (model `two_phase`).
+    #[serde(default)]
+    pub stokes: StokesConfig,
+    /// Wall conditions on the non-periodic sides (model `two_phase`).
+    #[serde(default)]
+    pub boundaries: BoundariesConfig,
     /// Output.
     #[serde(default)]
     pub output: OutputConfig,
@@ -306,6 +321,197 @@ pub struct ConvergenceConfig {
     pub levels: usize,
     /// Polynomial orders to study.
     pub k: Vec<usize>,
+}
+
+/// `[fluid]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidConfig {
+    /// Density of the light fluid (> 0).
+    pub rho_light: f64,
+    /// Density of the heavy fluid (> 0).
+    pub rho_heavy: f64,
+    /// Kinematic viscosity `ν` (≥ 0); the dynamic viscosity is `μ = ρ ν` (equal `ν` in both
+    /// fluids).
+    pub nu: f64,
+    /// Gravity vector.
+    pub gravity: [f64; 2],
+}
+
+/// `[interface]`: `y = y0 + amplitude · cos(2π x / wavelength)`, heavy fluid above.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InterfaceConfig {
+    /// Mean height.
+    pub y0: f64,
+    /// Amplitude of the cosine perturbation.
+    pub amplitude: f64,
+    /// Wavelength (> 0).
+    pub wavelength: f64,
+}
+
+pub use crate::flow::two_phase::{ProjectionFlux, StokesDensity};
+
+/// How the initial mesh density is built from the particles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialDensity {
+    /// Box-bounded ℓ² projection with bounds `[ρ_light, ρ_heavy]` (default).
+    BoundedL2,
+    /// Plain ℓ² projection.
+    L2,
+}
+
+/// `[two_phase]`: the options of the splitting step (algorithm.md §9, §13.3).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TwoPhaseConfig {
+    /// Temporal blending `θ_p` of the FLIP particle update (0 < θ_p ≤ 1; 1 = plain FLIP).
+    #[serde(default = "default_theta_p")]
+    pub theta_p: f64,
+    /// `θ_L` of the old momentum `(ρu)*` (0 ≤ θ_L ≤ 1; reference two-phase value 1).
+    #[serde(default = "default_theta_l")]
+    pub theta_l: f64,
+    /// `ζ` of the density projection (momentum has none).
+    #[serde(default = "default_zeta_density")]
+    pub zeta_density: f64,
+    /// Facet flux field of both projections.
+    #[serde(default = "default_projection_flux")]
+    pub projection_flux: ProjectionFlux,
+    /// Density used in the Stokes step.
+    #[serde(default = "default_stokes_density")]
+    pub stokes_density: StokesDensity,
+    /// Initial density reconstruction.
+    #[serde(default = "default_initial_density")]
+    pub initial_density: InitialDensity,
+    /// Fall back to the plain ℓ² projection of the particle velocities when the momentum
+    /// projection fails (logged), instead of stopping.
+    #[serde(default = "default_true")]
+    pub momentum_fallback_l2: bool,
+}
+
+fn default_theta_p() -> f64 {
+    0.5
+}
+fn default_theta_l() -> f64 {
+    1.0
+}
+fn default_zeta_density() -> f64 {
+    20.0
+}
+fn default_projection_flux() -> ProjectionFlux {
+    ProjectionFlux::FacetVelocity
+}
+fn default_stokes_density() -> StokesDensity {
+    StokesDensity::New
+}
+fn default_initial_density() -> InitialDensity {
+    InitialDensity::BoundedL2
+}
+fn default_true() -> bool {
+    true
+}
+
+impl Default for TwoPhaseConfig {
+    fn default() -> Self {
+        TwoPhaseConfig {
+            theta_p: default_theta_p(),
+            theta_l: default_theta_l(),
+            zeta_density: default_zeta_density(),
+            projection_flux: default_projection_flux(),
+            stokes_density: default_stokes_density(),
+            initial_density: default_initial_density(),
+            momentum_fallback_l2: true,
+        }
+    }
+}
+
+/// Facet velocity space of the Stokes step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FacetVelocity {
+    /// CG P_k on the skeleton (the applications).
+    Continuous,
+    /// DGT P_k.
+    Discontinuous,
+}
+
+/// `[stokes]`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StokesConfig {
+    /// Interior penalty `α` (default `6k²`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// Facet velocity space.
+    #[serde(default = "default_facet_velocity")]
+    pub facet_velocity: FacetVelocity,
+    /// `P_fs` of the penalty free-slip walls.
+    #[serde(default = "default_free_slip_penalty")]
+    pub free_slip_penalty: f64,
+}
+
+fn default_facet_velocity() -> FacetVelocity {
+    FacetVelocity::Continuous
+}
+fn default_free_slip_penalty() -> f64 {
+    1e12
+}
+
+impl Default for StokesConfig {
+    fn default() -> Self {
+        StokesConfig {
+            alpha: None,
+            facet_velocity: default_facet_velocity(),
+            free_slip_penalty: default_free_slip_penalty(),
+        }
+    }
+}
+
+/// Wall condition of a non-periodic side (particles reflect at every wall).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Wall {
+    /// `ū = 0`.
+    NoSlip,
+    /// `ū·n = 0` strongly (axis-aligned walls).
+    FreeSlip,
+    /// Penalty free slip `(P_fs/h)(ū·n)(w̄·n)` (reference lock exchange).
+    FreeSlipPenalty,
+}
+
+/// `[boundaries]`: conditions of the four sides; periodic sides (from `mesh.periodic`) ignore
+/// theirs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoundariesConfig {
+    /// x = x0.
+    #[serde(default = "default_wall")]
+    pub left: Wall,
+    /// x = x1.
+    #[serde(default = "default_wall")]
+    pub right: Wall,
+    /// y = y0.
+    #[serde(default = "default_wall")]
+    pub bottom: Wall,
+    /// y = y1.
+    #[serde(default = "default_wall")]
+    pub top: Wall,
+}
+
+fn default_wall() -> Wall {
+    Wall::NoSlip
+}
+
+impl Default for BoundariesConfig {
+    fn default() -> Self {
+        BoundariesConfig {
+            left: Wall::NoSlip,
+            right: Wall::NoSlip,
+            bottom: Wall::NoSlip,
+            top: Wall::NoSlip,
+        }
+    }
 }
 
 /// `[output]`.
@@ -558,7 +764,95 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
                 );
             }
         }
-        Model::TwoPhase => {}
+        Model::TwoPhase => {
+            let Some(fl) = &c.fluid else {
+                return bad(
+                    "fluid",
+                    "model `two_phase` needs a [fluid] table (rho_light, rho_heavy, nu, gravity)"
+                        .into(),
+                );
+            };
+            if !(fl.rho_light > 0.0 && fl.rho_light.is_finite()) {
+                return bad(
+                    "fluid.rho_light",
+                    format!("must be > 0, got {}", fl.rho_light),
+                );
+            }
+            if !(fl.rho_heavy > 0.0 && fl.rho_heavy.is_finite()) {
+                return bad(
+                    "fluid.rho_heavy",
+                    format!("must be > 0, got {}", fl.rho_heavy),
+                );
+            }
+            if !(fl.nu >= 0.0 && fl.nu.is_finite()) {
+                return bad("fluid.nu", format!("must be ≥ 0, got {}", fl.nu));
+            }
+            if !fl.gravity.iter().all(|g| g.is_finite()) {
+                return bad(
+                    "fluid.gravity",
+                    format!("must be finite, got {:?}", fl.gravity),
+                );
+            }
+            let Some(it) = &c.interface else {
+                return bad(
+                    "interface",
+                    "model `two_phase` needs an [interface] table (y0, amplitude, wavelength)"
+                        .into(),
+                );
+            };
+            if !(it.wavelength > 0.0 && it.wavelength.is_finite()) {
+                return bad(
+                    "interface.wavelength",
+                    format!("must be > 0, got {}", it.wavelength),
+                );
+            }
+            if !(it.y0.is_finite() && it.amplitude.is_finite()) {
+                return bad("interface.y0", "y0 and amplitude must be finite".into());
+            }
+            let tp = &c.two_phase;
+            if !(tp.theta_p > 0.0 && tp.theta_p <= 1.0) {
+                return bad(
+                    "two_phase.theta_p",
+                    format!("must be in (0, 1], got {}", tp.theta_p),
+                );
+            }
+            if !(0.0..=1.0).contains(&tp.theta_l) {
+                return bad(
+                    "two_phase.theta_l",
+                    format!("must be in [0, 1], got {}", tp.theta_l),
+                );
+            }
+            if !(tp.zeta_density >= 0.0 && tp.zeta_density.is_finite()) {
+                return bad(
+                    "two_phase.zeta_density",
+                    format!("must be ≥ 0, got {}", tp.zeta_density),
+                );
+            }
+            if let Some(a) = c.stokes.alpha {
+                if !(a > 0.0 && a.is_finite()) {
+                    return bad("stokes.alpha", format!("must be > 0, got {a}"));
+                }
+            }
+            if !(c.stokes.free_slip_penalty > 0.0 && c.stokes.free_slip_penalty.is_finite()) {
+                return bad(
+                    "stokes.free_slip_penalty",
+                    format!("must be > 0, got {}", c.stokes.free_slip_penalty),
+                );
+            }
+            if c.particles.layout == Layout::Random
+                && c.particles.per_cell < crate::fem::dim_pk(c.discretisation.k)
+            {
+                return bad(
+                    "particles.per_cell",
+                    format!(
+                        "{} particles per cell cannot determine a P{} fit; need at least {}",
+                        c.particles.per_cell,
+                        c.discretisation.k,
+                        crate::fem::dim_pk(c.discretisation.k)
+                    ),
+                );
+            }
+        }
     }
     if let Some(conv) = &c.convergence {
         if conv.levels < 2 || conv.levels > 8 {

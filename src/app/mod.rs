@@ -1,10 +1,12 @@
 //! Application layer: case configuration, run loops, output scheduling and the refinement
 //! studies behind the CLI subcommands.
 
+pub mod checkpoint;
 pub mod config;
 pub mod output;
 pub mod progress;
 pub mod scalar;
+pub mod two_phase;
 
 pub use config::{load_case, CaseConfig, ConfigError, LoadedCase, Model};
 

@@ -2,8 +2,10 @@
 //!
 //! * [`scalar`]: particle transport of a passive scalar with the PDE-constrained projection
 //!   (the seed's translating pulse, algorithm.md §13.1).
+//! * [`two_phase`]: the two-phase splitting step of algorithm.md §9.
 
 pub mod scalar;
+pub mod two_phase;
 
 use crate::particles::LocateError;
 use crate::projection::ProjectionError;

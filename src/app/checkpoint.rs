@@ -1,0 +1,164 @@
+//! Restart state: a small versioned binary container written atomically into
+//! `OUTDIR/checkpoint/state.bin`.
+//!
+//! Layout: magic `PMFLOWCK`, format version (u32 LE), case hash (u64 LE), metadata length
+//! (u64 LE) and metadata (JSON), then the named `f64` blocks (name length u32, name, value count
+//! u64, values LE), and finally an FNV-1a 64 checksum (u64 LE) of everything before it. A
+//! truncated or corrupted file fails the length or checksum test and is refused.
+
+use super::AppError;
+use crate::io;
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"PMFLOWCK";
+/// Format version written by this build.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// FNV-1a 64 of `bytes`.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Metadata and named numeric blocks of a checkpoint.
+#[derive(Clone, Debug, Default)]
+pub struct Checkpoint {
+    /// Hash of the case (without `time.t_end` and `[output]`).
+    pub case_hash: u64,
+    /// JSON metadata (step, time, sizes, ...).
+    pub meta: serde_json::Value,
+    /// Named `f64` arrays.
+    pub blocks: Vec<(String, Vec<f64>)>,
+}
+
+impl Checkpoint {
+    /// The block called `name`.
+    pub fn block(&self, name: &str) -> Result<&[f64], AppError> {
+        self.blocks
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_slice())
+            .ok_or_else(|| AppError::Input(format!("checkpoint has no block `{name}`")))
+    }
+
+    /// Writes `dir/checkpoint/state.bin` atomically.
+    pub fn write(&self, dir: &Path) -> Result<(), AppError> {
+        let cdir = dir.join("checkpoint");
+        io::create_dir_all(&cdir)?;
+        let meta = serde_json::to_vec(&self.meta).expect("serialisable");
+        let total: usize = self
+            .blocks
+            .iter()
+            .map(|(n, v)| 12 + n.len() + 8 * v.len())
+            .sum();
+        let mut buf = Vec::with_capacity(36 + meta.len() + total);
+        buf.extend_from_slice(MAGIC);
+        buf.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        buf.extend_from_slice(&self.case_hash.to_le_bytes());
+        buf.extend_from_slice(&(meta.len() as u64).to_le_bytes());
+        buf.extend_from_slice(&meta);
+        for (name, values) in &self.blocks {
+            buf.extend_from_slice(&(name.len() as u32).to_le_bytes());
+            buf.extend_from_slice(name.as_bytes());
+            buf.extend_from_slice(&(values.len() as u64).to_le_bytes());
+            for v in values {
+                buf.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let h = fnv1a(&buf);
+        buf.extend_from_slice(&h.to_le_bytes());
+        io::atomic_write(&cdir.join("state.bin"), &buf)?;
+        Ok(())
+    }
+
+    /// Reads and verifies `dir/checkpoint/state.bin`.
+    pub fn read(dir: &Path) -> Result<Checkpoint, AppError> {
+        let path = dir.join("checkpoint").join("state.bin");
+        let bad = |why: &str| AppError::Input(format!("checkpoint {}: {why}", path.display()));
+        let buf = std::fs::read(&path).map_err(|e| {
+            AppError::Input(format!(
+                "cannot resume from {}: no readable checkpoint ({e})",
+                dir.display()
+            ))
+        })?;
+        if buf.len() < 36 || &buf[..8] != MAGIC {
+            return Err(bad("not a pmflow checkpoint"));
+        }
+        let (body, tail) = buf.split_at(buf.len() - 8);
+        if fnv1a(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
+            return Err(bad("checksum mismatch (truncated or corrupted)"));
+        }
+        let version = u32::from_le_bytes(body[8..12].try_into().expect("4 bytes"));
+        if version != FORMAT_VERSION {
+            return Err(bad(&format!(
+                "format version {version}, this build reads {FORMAT_VERSION}"
+            )));
+        }
+        let case_hash = u64::from_le_bytes(body[12..20].try_into().expect("8 bytes"));
+        let mut pos = 20;
+        let take = |pos: &mut usize, n: usize| -> Result<&[u8], AppError> {
+            if *pos + n > body.len() {
+                return Err(bad("truncated"));
+            }
+            *pos += n;
+            Ok(&body[*pos - n..*pos])
+        };
+        let mlen = u64::from_le_bytes(take(&mut pos, 8)?.try_into().expect("8")) as usize;
+        let meta: serde_json::Value = serde_json::from_slice(take(&mut pos, mlen)?)
+            .map_err(|e| bad(&format!("metadata: {e}")))?;
+        let mut blocks = Vec::new();
+        while pos < body.len() {
+            let nlen = u32::from_le_bytes(take(&mut pos, 4)?.try_into().expect("4")) as usize;
+            let name =
+                String::from_utf8(take(&mut pos, nlen)?.to_vec()).map_err(|_| bad("block name"))?;
+            let count = u64::from_le_bytes(take(&mut pos, 8)?.try_into().expect("8")) as usize;
+            let size = count.checked_mul(8).ok_or_else(|| bad("block size"))?;
+            let bytes = take(&mut pos, size)?;
+            let values = bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8")))
+                .collect();
+            blocks.push((name, values));
+        }
+        Ok(Checkpoint {
+            case_hash,
+            meta,
+            blocks,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_corruption() {
+        let dir = std::env::temp_dir().join(format!("pmflow-ck-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let ck = Checkpoint {
+            case_hash: 42,
+            meta: serde_json::json!({"step": 3}),
+            blocks: vec![("a".into(), vec![1.0, 2.5]), ("b".into(), vec![])],
+        };
+        ck.write(&dir).unwrap();
+        let r = Checkpoint::read(&dir).unwrap();
+        assert_eq!(r.case_hash, 42);
+        assert_eq!(r.block("a").unwrap(), &[1.0, 2.5]);
+        assert_eq!(r.meta["step"], 3);
+        let path = dir.join("checkpoint/state.bin");
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[40] ^= 1;
+        std::fs::write(&path, &bytes).unwrap();
+        assert!(Checkpoint::read(&dir)
+            .unwrap_err()
+            .to_string()
+            .contains("checksum"));
+        std::fs::write(&path, &bytes[..30]).unwrap();
+        assert!(Checkpoint::read(&dir).is_err());
+    }
+}

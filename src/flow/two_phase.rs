@@ -1,0 +1,548 @@
+//! The two-phase particle–mesh operator splitting step (algorithm.md §9):
+//!
+//! 1. advect particles with RK through the last Stokes cell velocity `u_h^n` (frozen);
+//! 2. density PDE projection (`ψ* = ρ_h^n`, flux `a·n` from `ū_h^n` or `u_h^n`) → `ρ_h^{n+1}, ρ̄_h^{n+1}`;
+//! 3. momentum PDE projection of the particle velocities with the mass flux `ρ̄^{n+1}(a·n)` and
+//!    the old momentum `(ρu)* = ρ_h^n(u*^n + θ_L δu^n) + ρ_h^{n-1}(1−θ_L)δu^{n-1}` → `u*^{n+1}`;
+//! 4. diagnostics (mass, eq. 14, ρ range) before Stokes;
+//! 5. HDG Stokes with `ρ = ρ_h^{n+1}` (or `ρ_h^n`), `μ = ρν`, `u*^{n+1}`, gravity → `u_h^{n+1}, p_h, ū_h^{n+1}`;
+//! 6. mesh state update, `δu^n = u_h^{n+1} − u*^{n+1}`;
+//! 7. FLIP-type particle update with temporal blending `θ_p` (§9.3).
+
+use super::{FlowError, Phase, PhaseTimes};
+use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
+use crate::mesh::Mesh;
+use crate::particles::{advect, ButcherTableau, DgVelocity, Particles, PropertyId, Tracker};
+use crate::projection::{
+    project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
+};
+use crate::stokes::{BackwardEuler, StokesInputs, StokesSolver};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Which field supplies the facet flux `a·n` of both projections (algorithm.md §14 Q1).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProjectionFlux {
+    /// The Stokes facet velocity `ū_h^n` (reference two-phase scripts; default).
+    FacetVelocity,
+    /// The Stokes cell velocity `u_h^n` (normal-continuous, exactly preserves constants).
+    CellVelocity,
+}
+
+/// Which density the Stokes step uses (algorithm.md §14 Q3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StokesDensity {
+    /// `ρ_h^{n+1}` (lock exchange; default).
+    New,
+    /// `ρ_h^n` (dam break).
+    Old,
+}
+
+/// Parameters of the splitting.
+#[derive(Clone, Debug)]
+pub struct TwoPhaseParams {
+    /// Kinematic viscosity `ν` (`μ = ρν`).
+    pub nu: f64,
+    /// Gravity.
+    pub gravity: [f64; 2],
+    /// `θ_p` of the particle update.
+    pub theta_p: f64,
+    /// `θ_L` of the old momentum.
+    pub theta_l: f64,
+    /// Density projection parameters (β, ζ).
+    pub density_projection: PdeProjectionParams,
+    /// Momentum projection parameters (β; ζ must be 0).
+    pub momentum_projection: PdeProjectionParams,
+    /// Projection flux field.
+    pub flux: ProjectionFlux,
+    /// Stokes density.
+    pub stokes_density: StokesDensity,
+    /// Particle integrator.
+    pub tableau: ButcherTableau,
+    /// Fall back to a plain ℓ² fit of the particle velocities when the momentum projection fails.
+    pub momentum_fallback_l2: bool,
+    /// Density of the light and heavy fluids (for the interface level).
+    pub densities: [f64; 2],
+}
+
+/// The mesh state carried between steps (algorithm.md §9.4).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct MeshState {
+    /// `ρ_h^n`.
+    pub rho: DgField,
+    /// `ρ_h^{n−1}` (used only when `θ_L ≠ 1`).
+    pub rho_prev: DgField,
+    /// `u_h^n`: Stokes cell velocity (advection field).
+    pub velocity: DgField,
+    /// `ū_h^n`: Stokes facet velocity, `2 d + comp`.
+    pub facet_velocity: Vec<f64>,
+    /// `u*^n`: projected velocity.
+    pub u_star: DgField,
+    /// `δu^n = u_h^n − u*^n`.
+    pub du: DgField,
+    /// `δu^{n−1}`.
+    pub du_prev: DgField,
+    /// `p_h^n` (output only).
+    pub pressure: DgField,
+}
+
+/// Particle property handles of the two-phase layout (§4).
+#[derive(Clone, Copy, Debug)]
+pub struct ParticleSlots {
+    /// `ρ_p`.
+    pub rho: PropertyId,
+    /// `u_p` (2).
+    pub velocity: PropertyId,
+    /// `δu_p` (2): the last increment.
+    pub increment: PropertyId,
+}
+
+/// Diagnostics of one step (feeds `diagnostics.csv`).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct TwoPhaseReport {
+    /// Step (1-based).
+    pub step: usize,
+    /// Time after the step.
+    pub time: f64,
+    /// `∫ ρ_h^{n+1}`.
+    pub mass: f64,
+    /// Density projection eq. (14).
+    pub local_mass_residual: f64,
+    /// Momentum projection eq. (14) (both components).
+    pub local_momentum_residual: f64,
+    /// `Δt ∮_{∂Ω} (a·n) ρ̄` of this step (non-periodic boundary flux).
+    pub boundary_mass_flux: f64,
+    /// Smallest nodal `ρ_h^{n+1}`.
+    pub rho_min: f64,
+    /// Largest nodal `ρ_h^{n+1}`.
+    pub rho_max: f64,
+    /// `max_K max_x |∇·u_h^{n+1}|`.
+    pub div_u_max: f64,
+    /// `½ ∫ ρ_h^{n+1} |u_h^{n+1}|²`.
+    pub kinetic_energy: f64,
+    /// Highest point of the light fluid (mean-density contour of `ρ_h^{n+1}`).
+    pub bubble_y: f64,
+    /// Lowest point of the heavy fluid.
+    pub spike_y: f64,
+    /// Particles.
+    pub particles: usize,
+    /// Whether the momentum projection fell back to plain ℓ².
+    pub momentum_fallback: bool,
+    /// Relative residual of the condensed Stokes solve.
+    pub stokes_residual: f64,
+}
+
+/// Two-phase solver state: mesh, particles, mesh fields and the reusable solvers.
+pub struct TwoPhase {
+    /// The mesh.
+    pub mesh: Mesh,
+    /// Particle tracking.
+    pub tracker: Tracker,
+    /// Particles (sorted by cell).
+    pub particles: Particles,
+    /// Property slots.
+    pub slots: ParticleSlots,
+    /// Cell basis `P_k`.
+    pub basis: LagrangeTriangle,
+    /// Mesh fields.
+    pub state: MeshState,
+    /// Facet velocity space of `state.facet_velocity`.
+    pub facet_velocity_space: Arc<TraceSpace>,
+    /// Parameters.
+    pub params: TwoPhaseParams,
+    /// Completed steps.
+    pub step: usize,
+    /// Current time.
+    pub time: f64,
+    density_projection: PdeProjection,
+    momentum_projection: PdeProjection,
+    stokes: StokesSolver,
+    tables: CellTables,
+}
+
+impl TwoPhase {
+    /// Builds the solver. `state` holds the initial mesh fields (§9.1: `ρ_h^0`, all velocities 0).
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        mesh: Mesh,
+        tracker: Tracker,
+        particles: Particles,
+        slots: ParticleSlots,
+        state: MeshState,
+        stokes: StokesSolver,
+        facet_velocity_space: Arc<TraceSpace>,
+        params: TwoPhaseParams,
+    ) -> Result<Self, FlowError> {
+        let k = state.rho.degree;
+        let err = |source| FlowError::Projection { step: 0, source };
+        let density_projection =
+            PdeProjection::new(&mesh, k, params.density_projection).map_err(err)?;
+        let momentum_projection =
+            PdeProjection::new(&mesh, k, params.momentum_projection).map_err(err)?;
+        let basis = LagrangeTriangle::new(k);
+        let tables = CellTables::new(&basis, 3 * k);
+        Ok(TwoPhase {
+            mesh,
+            tracker,
+            particles,
+            slots,
+            basis,
+            state,
+            facet_velocity_space,
+            params,
+            step: 0,
+            time: 0.0,
+            density_projection,
+            momentum_projection,
+            stokes,
+            tables,
+        })
+    }
+
+    /// Number of unknowns of the three global systems (density, momentum, Stokes).
+    pub fn unknowns(&self) -> [usize; 3] {
+        [
+            self.density_projection.num_unknowns(),
+            2 * self.momentum_projection.num_unknowns(),
+            self.stokes.num_unknowns(),
+        ]
+    }
+
+    /// `∫_Ω ρ_h^n`.
+    pub fn mass(&self) -> f64 {
+        self.state.rho.integral(&self.mesh, &self.tables)[0]
+    }
+
+    /// One step `n → n+1` in the order of algorithm.md §9.2.
+    pub fn step(&mut self, dt: f64, times: &mut PhaseTimes) -> Result<TwoPhaseReport, FlowError> {
+        let step = self.step + 1;
+        let proj_err = |source| FlowError::Projection { step, source };
+        // 1. advection through the frozen cell velocity u_h^n
+        let t = Instant::now();
+        advect(
+            &self.mesh,
+            &self.tracker,
+            &mut self.particles,
+            &DgVelocity {
+                mesh: &self.mesh,
+                basis: &self.basis,
+                field: &self.state.velocity,
+            },
+            dt,
+            &self.params.tableau,
+        )
+        .map_err(|source| FlowError::Locate { step, source })?;
+        times.add(Phase::Advect, t.elapsed().as_secs_f64());
+
+        // 2. density projection
+        let t = Instant::now();
+        let advection = match self.params.flux {
+            ProjectionFlux::FacetVelocity => Advection::Trace {
+                space: &self.facet_velocity_space,
+                values: &self.state.facet_velocity,
+            },
+            ProjectionFlux::CellVelocity => Advection::Cell {
+                basis: &self.basis,
+                field: &self.state.velocity,
+            },
+        };
+        let old_mass = crate::projection::cell_integrals(&self.mesh, &self.tables, &self.state.rho);
+        let density = self
+            .density_projection
+            .project(
+                &self.mesh,
+                &PdeProjectionInput {
+                    particles: ParticleView {
+                        x: &self.particles.x,
+                        offsets: self.particles.offsets(),
+                        values: self.particles.property(self.slots.rho),
+                        dim: 1,
+                    },
+                    dt,
+                    old_integrals: &old_mass,
+                    advection,
+                    cell_weight: None,
+                    facet_weight: None,
+                    dirichlet: None,
+                },
+            )
+            .map_err(proj_err)?;
+        times.add(Phase::ProjectDensity, t.elapsed().as_secs_f64());
+
+        // 3. momentum projection
+        let t = Instant::now();
+        let old_momentum = self.old_momentum_integrals();
+        let velocity_view = ParticleView {
+            x: &self.particles.x,
+            offsets: self.particles.offsets(),
+            values: self.particles.property(self.slots.velocity),
+            dim: 2,
+        };
+        let momentum = self.momentum_projection.project(
+            &self.mesh,
+            &PdeProjectionInput {
+                particles: velocity_view,
+                dt,
+                old_integrals: &old_momentum,
+                advection,
+                cell_weight: Some((&self.basis, &density.field)),
+                facet_weight: Some(&density.facet_values),
+                dirichlet: None,
+            },
+        );
+        let (u_star, momentum_residual, fallback) = match momentum {
+            Ok(out) => (out.field, out.local_residual, false),
+            Err(e) if self.params.momentum_fallback_l2 => {
+                eprintln!("warning: step {step}: momentum projection failed ({e}); using the plain l2 fit");
+                let f = project_l2(&self.mesh, &self.basis, &velocity_view).map_err(proj_err)?;
+                (f, f64::NAN, true)
+            }
+            Err(e) => return Err(proj_err(e)),
+        };
+        times.add(Phase::ProjectMomentum, t.elapsed().as_secs_f64());
+
+        // 4. diagnostics of the projections (before Stokes)
+        let rho_new = density.field;
+        let (rho_min, rho_max) = rho_new.min_max();
+        let mass = density.weighted_integral[0];
+
+        // 5. Stokes
+        let rho_stokes = match self.params.stokes_density {
+            StokesDensity::New => &rho_new,
+            StokesDensity::Old => &self.state.rho,
+        };
+        let mut mu = rho_stokes.clone();
+        mu.values.iter_mut().for_each(|v| *v *= self.params.nu);
+        let solution = self
+            .stokes
+            .solve(
+                &self.mesh,
+                &StokesInputs {
+                    density: rho_stokes,
+                    viscosity: &mu,
+                    time_step: Some(BackwardEuler {
+                        dt,
+                        previous_velocity: &u_star,
+                    }),
+                    gravity: self.params.gravity,
+                    force: None,
+                },
+            )
+            .map_err(|e| FlowError::Numerical {
+                step,
+                message: format!("Stokes: {e}"),
+            })?;
+        let st = &solution.statistics;
+        times.add(Phase::StokesAssemble, st.assembly_seconds);
+        times.add(
+            Phase::StokesSolve,
+            st.factorisation_seconds + st.solve_seconds + st.back_substitution_seconds,
+        );
+        if let Some(c) = solution.velocity.first_non_finite_cell() {
+            return Err(FlowError::Numerical {
+                step,
+                message: format!("non-finite Stokes velocity in cell {c}"),
+            });
+        }
+
+        // 6. mesh state update
+        let t = Instant::now();
+        let mut du_new = solution.velocity.clone();
+        du_new
+            .values
+            .iter_mut()
+            .zip(&u_star.values)
+            .for_each(|(a, b)| *a -= b);
+        let s = &mut self.state;
+        s.rho_prev = std::mem::replace(&mut s.rho, rho_new);
+        s.velocity = solution.velocity;
+        s.facet_velocity = solution.facet_velocity;
+        s.pressure = solution.pressure;
+        s.u_star = u_star;
+        s.du_prev = std::mem::replace(&mut s.du, du_new);
+        self.facet_velocity_space = solution.facet_velocity_space;
+
+        // 7. particle velocity update (FLIP with temporal blending)
+        self.update_particles(step);
+        times.add(Phase::ParticleUpdate, t.elapsed().as_secs_f64());
+
+        self.step = step;
+        self.time += dt;
+        let div_u_max = max_divergence(&self.mesh, &self.basis, &self.state.velocity);
+        let kinetic_energy = self.kinetic_energy();
+        let (bubble_y, spike_y) = self.interface_extent();
+        Ok(TwoPhaseReport {
+            step,
+            time: self.time,
+            mass,
+            local_mass_residual: density.local_residual,
+            local_momentum_residual: momentum_residual,
+            boundary_mass_flux: dt * density.boundary_flux[0],
+            rho_min,
+            rho_max,
+            div_u_max,
+            kinetic_energy,
+            bubble_y,
+            spike_y,
+            particles: self.particles.len(),
+            momentum_fallback: fallback,
+            stokes_residual: st.relative_residual,
+        })
+    }
+
+    /// `∫_K (ρu)*` per cell and component, `(ρu)* = ρ^n(u*^n + θ_L δu^n) + ρ^{n−1}(1−θ_L)δu^{n−1}`.
+    fn old_momentum_integrals(&self) -> Vec<f64> {
+        let theta = self.params.theta_l;
+        let s = &self.state;
+        let n = self.basis.dim();
+        let tables = &self.tables;
+        let mut out = vec![0.0; self.mesh.num_cells() * 2];
+        out.par_chunks_mut(2).enumerate().for_each(|(c, o)| {
+            let g = self.mesh.cell_geometry(c);
+            let (r, rp) = (s.rho.cell(c), s.rho_prev.cell(c));
+            let (us, du, dup) = (s.u_star.cell(c), s.du.cell(c), s.du_prev.cell(c));
+            for q in 0..tables.num_points() {
+                let w = tables.weight(q, g);
+                let phi = tables.phi_at(q);
+                let (mut rho, mut rho_prev) = (0.0, 0.0);
+                let mut v = [0.0; 2];
+                let mut vp = [0.0; 2];
+                for i in 0..n {
+                    rho += phi[i] * r[i];
+                    rho_prev += phi[i] * rp[i];
+                    for d in 0..2 {
+                        v[d] += phi[i] * (us[2 * i + d] + theta * du[2 * i + d]);
+                        vp[d] += phi[i] * dup[2 * i + d];
+                    }
+                }
+                for d in 0..2 {
+                    o[d] += w * (rho * v[d] + (1.0 - theta) * rho_prev * vp[d]);
+                }
+            }
+        });
+        out
+    }
+
+    /// §9.3: `Δ_p = δu^n(x_p)`; `u_p += Δ_p` (first step) or `θ_p Δ_p + (1−θ_p) δu_p`; `δu_p = Δ_p`.
+    fn update_particles(&mut self, step: usize) {
+        let theta = self.params.theta_p;
+        let du = &self.state.du;
+        let mesh = &self.mesh;
+        let basis = &self.basis;
+        let n = self.particles.len();
+        let mut increments = vec![0.0; 2 * n];
+        increments
+            .par_chunks_mut(2)
+            .zip(
+                self.particles
+                    .x
+                    .par_iter()
+                    .zip(self.particles.cell.par_iter()),
+            )
+            .for_each(|(inc, (x, c))| du.eval(mesh, basis, *c as usize, *x, inc));
+        let slots = self.slots;
+        let old_inc = self.particles.property(slots.increment).to_vec();
+        let up = self.particles.property_mut(slots.velocity);
+        up.par_chunks_mut(2)
+            .zip(increments.par_chunks(2).zip(old_inc.par_chunks(2)))
+            .for_each(|(u, (d, od))| {
+                for k in 0..2 {
+                    u[k] += if step == 1 {
+                        d[k]
+                    } else {
+                        theta * d[k] + (1.0 - theta) * od[k]
+                    };
+                }
+            });
+        self.particles
+            .property_mut(slots.increment)
+            .copy_from_slice(&increments);
+    }
+
+    /// `½ ∫ ρ_h |u_h|²` with the current fields.
+    pub fn kinetic_energy(&self) -> f64 {
+        let n = self.basis.dim();
+        let tables = &self.tables;
+        let s = &self.state;
+        (0..self.mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let g = self.mesh.cell_geometry(c);
+                let (r, u) = (s.rho.cell(c), s.velocity.cell(c));
+                let mut e = 0.0;
+                for q in 0..tables.num_points() {
+                    let phi = tables.phi_at(q);
+                    let mut rho = 0.0;
+                    let mut v = [0.0; 2];
+                    for i in 0..n {
+                        rho += phi[i] * r[i];
+                        v[0] += phi[i] * u[2 * i];
+                        v[1] += phi[i] * u[2 * i + 1];
+                    }
+                    e += tables.weight(q, g) * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
+                }
+                e
+            })
+            .sum()
+    }
+
+    /// Highest and lowest `y` of the mean-density contour of `ρ_h` (piecewise linear through the
+    /// vertex values of each cell): the bubble front and the spike tip.
+    pub fn interface_extent(&self) -> (f64, f64) {
+        let level = 0.5 * (self.params.densities[0] + self.params.densities[1]);
+        let rho = &self.state.rho;
+        let mesh = &self.mesh;
+        (0..mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let v = rho.cell(c);
+                let cell = mesh.cells[c];
+                let mut lo = f64::INFINITY;
+                let mut hi = f64::NEG_INFINITY;
+                for e in 0..3 {
+                    let (a, b) = (e, (e + 1) % 3);
+                    let (ra, rb) = (v[a] - level, v[b] - level);
+                    if (ra <= 0.0 && rb > 0.0) || (ra > 0.0 && rb <= 0.0) {
+                        let t = ra / (ra - rb);
+                        let ya = mesh.vertices[cell[a] as usize][1];
+                        let yb = mesh.vertices[cell[b] as usize][1];
+                        let y = ya + t * (yb - ya);
+                        lo = lo.min(y);
+                        hi = hi.max(y);
+                    }
+                }
+                (hi, lo)
+            })
+            .reduce(
+                || (f64::NEG_INFINITY, f64::INFINITY),
+                |a, b| (a.0.max(b.0), a.1.min(b.1)),
+            )
+    }
+}
+
+/// `max_K max_{x ∈ K} |∇·u_h|` over the quadrature points of a degree-`2k` rule.
+pub fn max_divergence(mesh: &Mesh, basis: &LagrangeTriangle, velocity: &DgField) -> f64 {
+    let tables = CellTables::new(basis, 2 * basis.degree);
+    let n = basis.dim();
+    (0..mesh.num_cells())
+        .into_par_iter()
+        .map(|c| {
+            let g = mesh.cell_geometry(c);
+            let v = velocity.cell(c);
+            let mut m: f64 = 0.0;
+            for q in 0..tables.num_points() {
+                let mut div = 0.0;
+                for i in 0..n {
+                    let grad = g.push_gradient(tables.dphi[q * n + i]);
+                    div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
+                }
+                m = m.max(div.abs());
+            }
+            m
+        })
+        .reduce(|| 0.0, f64::max)
+}
