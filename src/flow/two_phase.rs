@@ -490,26 +490,38 @@ impl TwoPhase {
             .sum()
     }
 
-    /// Highest and lowest `y` of the mean-density contour of `ρ_h` (piecewise linear through the
-    /// vertex values of each cell): the bubble front and the spike tip.
+    /// Highest and lowest `y` of the mean-density contour of `ρ_h`: the bubble front and the
+    /// spike tip. The contour is taken on the continuous piecewise-linear field of the vertex
+    /// averages of `ρ_h` (a DG field can jump across the contour between cells).
     pub fn interface_extent(&self) -> (f64, f64) {
         let level = 0.5 * (self.params.densities[0] + self.params.densities[1]);
         let rho = &self.state.rho;
         let mesh = &self.mesh;
+        let nv = mesh.num_vertex_indices();
+        let mut sum = vec![0.0; nv];
+        let mut count = vec![0u32; nv];
+        for (c, cell) in mesh.cells.iter().enumerate() {
+            let v = rho.cell(c);
+            for (a, &vert) in cell.iter().enumerate() {
+                let vi = mesh.vertex_index(vert as usize);
+                sum[vi] += v[a];
+                count[vi] += 1;
+            }
+        }
+        let avg: Vec<f64> = sum.iter().zip(&count).map(|(s, n)| s / *n as f64).collect();
         (0..mesh.num_cells())
             .into_par_iter()
             .map(|c| {
-                let v = rho.cell(c);
                 let cell = mesh.cells[c];
                 let mut lo = f64::INFINITY;
                 let mut hi = f64::NEG_INFINITY;
                 for e in 0..3 {
-                    let (a, b) = (e, (e + 1) % 3);
-                    let (ra, rb) = (v[a] - level, v[b] - level);
+                    let (va, vb) = (cell[e] as usize, cell[(e + 1) % 3] as usize);
+                    let ra = avg[mesh.vertex_index(va)] - level;
+                    let rb = avg[mesh.vertex_index(vb)] - level;
                     if (ra <= 0.0 && rb > 0.0) || (ra > 0.0 && rb <= 0.0) {
                         let t = ra / (ra - rb);
-                        let ya = mesh.vertices[cell[a] as usize][1];
-                        let yb = mesh.vertices[cell[b] as usize][1];
+                        let (ya, yb) = (mesh.vertices[va][1], mesh.vertices[vb][1]);
                         let y = ya + t * (yb - ya);
                         lo = lo.min(y);
                         hi = hi.max(y);
