@@ -1,0 +1,169 @@
+//! The cell loop of the condensed Stokes system (algorithm.md §8.3–§8.4, design.md §4):
+//! element blocks and static condensation in parallel over cells (rayon, per-thread scratch,
+//! one output buffer per cell, no heap allocation per cell), then a serial scatter in cell order
+//! into the fixed pattern, so the assembled values do not depend on the thread count.
+
+use super::bc::BoundaryData;
+use super::condense::{back_substitute, back_substitution_len, condense_cell, CondensationScratch};
+use super::element::{cell_blocks, CellData, ElementTables, KernelParameters, StokesBlocks};
+use super::spaces::StokesSpaces;
+use super::{StokesError, StokesInputs, StokesParameters};
+use crate::fem::DgField;
+use crate::linalg::ScatterPlan;
+use crate::mesh::Mesh;
+use rayon::prelude::*;
+
+/// Minimum number of cells per rayon task (keeps the per-task scratch allocation negligible).
+const MIN_CELLS_PER_TASK: usize = 256;
+
+/// Per-cell output buffers of the parallel phase.
+#[derive(Clone, Debug, Default)]
+pub struct CellBuffers {
+    /// Condensed matrices `S_K`, `n_f × n_f` per cell.
+    pub condensed: Vec<f64>,
+    /// Condensed right sides `s_K`, `n_f` per cell.
+    pub condensed_rhs: Vec<f64>,
+    /// Back-substitution records (see [`back_substitution_len`]) per cell.
+    pub back: Vec<f64>,
+}
+
+struct Scratch {
+    blocks: StokesBlocks,
+    condensation: CondensationScratch,
+}
+
+/// Computes `S_K`, `s_K` and the back-substitution record of every cell into `buffers`
+/// (resized on first use only).
+///
+/// # Errors
+/// [`StokesError::LocalSolve`] with the cell whose local block is singular, or
+/// [`StokesError::NonFinite`] for a non-finite condensed block.
+pub fn condense_cells(
+    mesh: &Mesh,
+    spaces: &StokesSpaces,
+    tables: &ElementTables,
+    boundary: &BoundaryData,
+    params: &StokesParameters,
+    inputs: &StokesInputs,
+    buffers: &mut CellBuffers,
+) -> Result<(), StokesError> {
+    let template = StokesBlocks::new(spaces);
+    let nf = template.nf;
+    let nb = back_substitution_len(&template);
+    let nc = mesh.num_cells();
+    buffers.condensed.resize(nc * nf * nf, 0.0);
+    buffers.condensed_rhs.resize(nc * nf, 0.0);
+    buffers.back.resize(nc * nb, 0.0);
+    let kernel = KernelParameters {
+        alpha: params.penalty,
+        free_slip_penalty: params.free_slip_penalty,
+        dt: inputs.time_step.map(|t| t.dt),
+        gravity: inputs.gravity,
+        force: inputs.force,
+    };
+    let k = spaces.degree;
+    let previous = inputs.time_step.map(|t| t.previous_velocity);
+    buffers
+        .condensed
+        .par_chunks_mut(nf * nf)
+        .zip(buffers.condensed_rhs.par_chunks_mut(nf))
+        .zip(buffers.back.par_chunks_mut(nb))
+        .enumerate()
+        .with_min_len(MIN_CELLS_PER_TASK)
+        .try_for_each_init(
+            || Scratch {
+                blocks: template.clone(),
+                condensation: CondensationScratch::default(),
+            },
+            |s, (c, ((sk, rk), bk))| {
+                let mut velocity_nodes = [[0; 4]; 3];
+                let mut pressure_nodes = [[0; 4]; 3];
+                let mut free_slip = [false; 3];
+                for j in 0..3 {
+                    for r in 0..=k {
+                        velocity_nodes[j][r] = spaces.facet_velocity.facet_node(c, j, r);
+                        pressure_nodes[j][r] = spaces.facet_pressure.facet_node(c, j, r);
+                    }
+                    free_slip[j] = boundary.free_slip_facets[mesh.cell_facets[c][j] as usize];
+                }
+                let cell = CellData {
+                    geometry: mesh.cell_geometry(c),
+                    facets: mesh.facet_geometry(c),
+                    velocity_nodes,
+                    pressure_nodes,
+                    free_slip,
+                    density: inputs.density.cell(c),
+                    viscosity: inputs.viscosity.cell(c),
+                    previous_velocity: previous.map(|u| u.cell(c)),
+                };
+                cell_blocks(tables, &cell, &kernel, &mut s.blocks);
+                condense_cell(&s.blocks, &mut s.condensation, sk, rk, bk)
+                    .map_err(|source| StokesError::LocalSolve { cell: c, source })?;
+                if !rk.iter().chain(sk.iter()).all(|v| v.is_finite()) {
+                    return Err(StokesError::NonFinite {
+                        cell: c,
+                        what: "condensed block",
+                    });
+                }
+                Ok(())
+            },
+        )
+}
+
+/// Scatters the condensed cell blocks into `values` / `rhs` (zeroed here) with symmetric
+/// elimination of the constrained dofs, serially in cell order.
+pub fn scatter(
+    plan: &ScatterPlan,
+    buffers: &CellBuffers,
+    boundary: &BoundaryData,
+    values: &mut [f64],
+    rhs: &mut [f64],
+) {
+    let nf = plan.local_dim();
+    values.iter_mut().for_each(|v| *v = 0.0);
+    rhs.iter_mut().for_each(|v| *v = 0.0);
+    let cons = Some(&boundary.constraints);
+    for (c, (sk, rk)) in buffers
+        .condensed
+        .chunks_exact(nf * nf)
+        .zip(buffers.condensed_rhs.chunks_exact(nf))
+        .enumerate()
+    {
+        plan.add_cell(c, sk, rk, cons, values, rhs);
+    }
+    plan.finish_constraints(&boundary.constraints, values, rhs);
+}
+
+/// Back substitution `X_K = A_S⁻¹(Q_S − G_S X̄_K)` of every cell (parallel) from the condensed
+/// solution `facet` into the cell velocity and pressure fields.
+pub fn back_substitute_cells(
+    plan: &ScatterPlan,
+    spaces: &StokesSpaces,
+    buffers: &CellBuffers,
+    facet: &[f64],
+    velocity: &mut DgField,
+    pressure: &mut DgField,
+) {
+    let nu = spaces.cell_velocity_dim();
+    let np = spaces.cell_pressure_dim();
+    let nl = nu + np;
+    let nf = spaces.condensed_local_dim();
+    let nb = nl * nf + nl;
+    velocity
+        .values
+        .par_chunks_mut(nu)
+        .zip(pressure.values.par_chunks_mut(np))
+        .enumerate()
+        .with_min_len(MIN_CELLS_PER_TASK)
+        .for_each_init(
+            || (vec![0.0; nf], vec![0.0; nl]),
+            |(xf, xl), (c, (u, p))| {
+                for (x, &d) in xf.iter_mut().zip(plan.cell_dofs(c)) {
+                    *x = facet[d as usize];
+                }
+                back_substitute(&buffers.back[c * nb..(c + 1) * nb], nl, nf, xf, xl);
+                u.copy_from_slice(&xl[..nu]);
+                p.copy_from_slice(&xl[nu..]);
+            },
+        );
+}

@@ -1,0 +1,183 @@
+//! Static condensation of one cell (algorithm.md §8.4):
+//!
+//! ```text
+//!   S_K = B_S,K − G_S,Kᵀ A_S,K⁻¹ G_S,K,     s_K = −G_S,Kᵀ A_S,K⁻¹ Q_S,K,
+//!   X_K = A_S,K⁻¹ Q_S,K − (A_S,K⁻¹ G_S,K) X̄_K,
+//! ```
+//!
+//! with the local saddle-point block `A_S,K = [[A_uu, B_up], [B_upᵀ, 0]]` solved through the
+//! Schur complement of its SPD `A_uu` ([`SaddleFactor`]). Because the back substitution solves
+//! the local block, whose second row is `−∫_K q ∇·u_h = 0` for all `q ∈ P_{k−1}`, the cell
+//! velocity is divergence-free to round-off for any facet vector (§3.1).
+
+use super::element::StokesBlocks;
+use crate::linalg::{LinalgError, SaddleFactor};
+
+/// Relative pivot tolerance of the local Cholesky factorisations.
+const LOCAL_PIVOT_TOLERANCE: f64 = 1e-13;
+
+/// Per-thread scratch of [`condense_cell`].
+#[derive(Clone, Debug, Default)]
+pub struct CondensationScratch {
+    saddle: SaddleFactor,
+    column: Vec<f64>,
+}
+
+/// Length of the per-cell back-substitution record: `A_S⁻¹ G_S` (`n_l × n_f`, row-major)
+/// followed by `A_S⁻¹ Q_S` (`n_l`), with `n_l = n_u + n_p`.
+pub fn back_substitution_len(blocks: &StokesBlocks) -> usize {
+    let nl = blocks.nu + blocks.np;
+    nl * blocks.nf + nl
+}
+
+/// Condenses one cell: `condensed` (`n_f × n_f`, row-major, symmetrised) `= S_K`,
+/// `condensed_rhs` (`n_f`) `= s_K`, and `back` (see [`back_substitution_len`]) keeps what the
+/// back substitution needs. Allocates nothing once `scratch` has been used for this size.
+///
+/// # Errors
+/// The dense factorisation error if `A_uu` is not SPD or `B_up` is rank deficient.
+pub fn condense_cell(
+    blocks: &StokesBlocks,
+    scratch: &mut CondensationScratch,
+    condensed: &mut [f64],
+    condensed_rhs: &mut [f64],
+    back: &mut [f64],
+) -> Result<(), LinalgError> {
+    let (nu, np, nf) = (blocks.nu, blocks.np, blocks.nf);
+    let nl = nu + np;
+    scratch
+        .saddle
+        .factor(&blocks.a, &blocks.b, nu, np, LOCAL_PIVOT_TOLERANCE)?;
+    scratch.column.resize(nl, 0.0);
+    let (y_mat, y_rhs) = back.split_at_mut(nl * nf);
+    // Y = A_S⁻¹ G_S, column by column (pressure rows of G_S are zero)
+    for col in 0..nf {
+        for i in 0..nu {
+            scratch.column[i] = blocks.g[i * nf + col];
+        }
+        scratch.column[nu..].iter_mut().for_each(|v| *v = 0.0);
+        scratch.saddle.solve_in_place(&mut scratch.column);
+        for i in 0..nl {
+            y_mat[i * nf + col] = scratch.column[i];
+        }
+    }
+    // y = A_S⁻¹ Q_S
+    y_rhs[..nu].copy_from_slice(&blocks.q);
+    y_rhs[nu..].iter_mut().for_each(|v| *v = 0.0);
+    scratch.saddle.solve_in_place(y_rhs);
+    // S = B_S − G_Sᵀ Y (only velocity rows of G_S are nonzero), s = −G_Sᵀ y
+    for r in 0..nf {
+        for s in 0..nf {
+            let mut v = blocks.bf[r * nf + s];
+            for i in 0..nu {
+                v -= blocks.g[i * nf + r] * y_mat[i * nf + s];
+            }
+            condensed[r * nf + s] = v;
+        }
+        let mut v = 0.0;
+        for i in 0..nu {
+            v -= blocks.g[i * nf + r] * y_rhs[i];
+        }
+        condensed_rhs[r] = v;
+    }
+    for r in 0..nf {
+        for s in r + 1..nf {
+            let v = 0.5 * (condensed[r * nf + s] + condensed[s * nf + r]);
+            condensed[r * nf + s] = v;
+            condensed[s * nf + r] = v;
+        }
+    }
+    Ok(())
+}
+
+/// Back substitution `X_K = A_S⁻¹ Q_S − (A_S⁻¹ G_S) X̄_K` into `local` (`n_l`), from the record
+/// written by [`condense_cell`] and the cell's facet unknowns `facet` (`n_f`).
+pub fn back_substitute(back: &[f64], nl: usize, nf: usize, facet: &[f64], local: &mut [f64]) {
+    let (y_mat, y_rhs) = back.split_at(nl * nf);
+    for i in 0..nl {
+        let row = &y_mat[i * nf..(i + 1) * nf];
+        local[i] = y_rhs[i] - row.iter().zip(facet).map(|(a, b)| a * b).sum::<f64>();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random-ish symmetric system: the condensed solve plus back substitution equals the
+    /// monolithic solve of `[[A_S, G_S], [G_Sᵀ, B_S]] [X; X̄] = [Q_S; 0]`.
+    #[test]
+    fn condensation_matches_monolithic_solve() {
+        let (nu, np, nf) = (4, 1, 3);
+        let nl = nu + np;
+        let mut b = StokesBlocks {
+            nu,
+            np,
+            nub: 2,
+            nf,
+            a: vec![0.0; nu * nu],
+            b: vec![0.0; nu * np],
+            g: vec![0.0; nu * nf],
+            bf: vec![0.0; nf * nf],
+            q: vec![0.0; nu],
+        };
+        for i in 0..nu {
+            for j in 0..nu {
+                b.a[i * nu + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
+            }
+            b.b[i] = [1.0, -1.0, 0.5, 2.0][i];
+            for c in 0..nf {
+                b.g[i * nf + c] = ((i * 7 + c * 3) % 5) as f64 * 0.3 - 0.6;
+            }
+            b.q[i] = i as f64 + 1.0;
+        }
+        for r in 0..nf {
+            for s in 0..nf {
+                b.bf[r * nf + s] = if r == s { 5.0 } else { 0.2 };
+            }
+        }
+        let mut scratch = CondensationScratch::default();
+        let mut sc = vec![0.0; nf * nf];
+        let mut sr = vec![0.0; nf];
+        let mut back = vec![0.0; back_substitution_len(&b)];
+        condense_cell(&b, &mut scratch, &mut sc, &mut sr, &mut back).unwrap();
+        // solve the small condensed system densely (nalgebra)
+        let s = nalgebra::DMatrix::from_row_slice(nf, nf, &sc);
+        let xbar = s
+            .lu()
+            .solve(&nalgebra::DVector::from_column_slice(&sr))
+            .unwrap();
+        let mut x = vec![0.0; nl];
+        back_substitute(&back, nl, nf, xbar.as_slice(), &mut x);
+        // full matrix
+        let nt = nl + nf;
+        let mut k = nalgebra::DMatrix::zeros(nt, nt);
+        for i in 0..nu {
+            for j in 0..nu {
+                k[(i, j)] = b.a[i * nu + j];
+            }
+            k[(i, nu)] = b.b[i];
+            k[(nu, i)] = b.b[i];
+            for c in 0..nf {
+                k[(i, nl + c)] = b.g[i * nf + c];
+                k[(nl + c, i)] = b.g[i * nf + c];
+            }
+        }
+        for r in 0..nf {
+            for s in 0..nf {
+                k[(nl + r, nl + s)] = b.bf[r * nf + s];
+            }
+        }
+        let mut rhs = nalgebra::DVector::zeros(nt);
+        for i in 0..nu {
+            rhs[i] = b.q[i];
+        }
+        let full = k.lu().solve(&rhs).unwrap();
+        for i in 0..nl {
+            assert!((full[i] - x[i]).abs() < 1e-12);
+        }
+        for r in 0..nf {
+            assert!((full[nl + r] - xbar[r]).abs() < 1e-12);
+        }
+    }
+}

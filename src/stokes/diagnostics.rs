@@ -1,0 +1,243 @@
+//! Diagnostics of a Stokes solution (algorithm.md §3.1, §8.5, §11): the properties that make the
+//! velocity fit for particle advection, and errors against exact solutions.
+//!
+//! * `‖∇·u_h‖_{L²(Ω)}` — zero to round-off because `∇·u_h|_K ∈ P_{k−1}` is tested by all of `Q_h`;
+//! * `max_F |[[u_h·n]]|` over interior (and periodic) facets, pointwise — zero because the normal
+//!   jump, a `P_k` polynomial on `F`, is tested by all of `DGT P_k`;
+//! * `max_{F ⊂ ∂Ω} |u_h·n − ū_h·n|` (boundary normal leak), same argument on the boundary;
+//! * `L²` errors of `u_h` and of `p_h` (pressures compared after subtracting their means).
+//!
+//! Facet quantities are sampled at Gauss points of a rule of degree `2k + 2` and at the two facet
+//! end points, where a broken pressure pin (§8.5) would show first.
+
+use super::spaces::facet_velocity_at;
+use crate::fem::{
+    CellTables, DgField, IntervalRule, LagrangeInterval, LagrangeTriangle, TraceSpace,
+};
+use crate::mesh::{Mesh, NO_CELL};
+use rayon::prelude::*;
+
+/// Largest values of a facet quantity at facet quadrature points and at facet end points.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FacetMaximum {
+    /// Largest value at the Gauss points.
+    pub quadrature: f64,
+    /// Largest value at the facet end points.
+    pub endpoints: f64,
+}
+
+impl FacetMaximum {
+    /// The larger of the two.
+    pub fn max(&self) -> f64 {
+        self.quadrature.max(self.endpoints)
+    }
+    fn merge(self, o: FacetMaximum) -> FacetMaximum {
+        FacetMaximum {
+            quadrature: self.quadrature.max(o.quadrature),
+            endpoints: self.endpoints.max(o.endpoints),
+        }
+    }
+}
+
+/// `‖∇·u_h‖_{L²(Ω)}` of a 2-component DG field (exact quadrature).
+pub fn divergence_l2(mesh: &Mesh, velocity: &DgField) -> f64 {
+    assert_eq!(velocity.components, 2);
+    let basis = LagrangeTriangle::new(velocity.degree);
+    let tables = CellTables::new(&basis, 2 * velocity.degree);
+    let n = basis.dim();
+    (0..mesh.num_cells())
+        .into_par_iter()
+        .map(|c| {
+            let g = mesh.cell_geometry(c);
+            let v = velocity.cell(c);
+            let mut s = 0.0;
+            for q in 0..tables.num_points() {
+                let mut div = 0.0;
+                for i in 0..n {
+                    let grad = g.push_gradient(tables.dphi[q * n + i]);
+                    div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
+                }
+                s += tables.weight(q, g) * div * div;
+            }
+            s
+        })
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Sample parameters along a facet: Gauss points of degree `2k + 2`, then the end points.
+fn facet_parameters(k: usize) -> (Vec<f64>, usize) {
+    let mut t = IntervalRule::new(2 * k + 2).points;
+    let nq = t.len();
+    t.extend([0.0, 1.0]);
+    (t, nq)
+}
+
+fn point_on(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {
+    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+}
+
+/// `max |[[u_h·n]]|` over interior facets, periodic pairs included, evaluating each side's own
+/// polynomial at the same points (pointwise H(div) conformity, §3.1).
+pub fn normal_jump_max(mesh: &Mesh, velocity: &DgField) -> FacetMaximum {
+    assert_eq!(velocity.components, 2);
+    let basis = LagrangeTriangle::new(velocity.degree);
+    let (ts, nq) = facet_parameters(velocity.degree);
+    (0..mesh.facets.len())
+        .into_par_iter()
+        .filter_map(|f| {
+            let facet = &mesh.facets[f];
+            let c0 = facet.cells[0] as usize;
+            let (c1, shift) = if facet.cells[1] != NO_CELL {
+                (facet.cells[1] as usize, [0.0, 0.0])
+            } else {
+                let p = facet.partner? as usize;
+                if p < f {
+                    return None; // each periodic pair once
+                }
+                let a = mesh.vertices[facet.vertices[0] as usize];
+                let b = mesh.vertices[mesh.facets[p].vertices[0] as usize];
+                (mesh.facets[p].cells[0] as usize, [b[0] - a[0], b[1] - a[1]])
+            };
+            let nrm = mesh.facet_geometry(c0)[facet.local[0] as usize].normal;
+            let a = mesh.vertices[facet.vertices[0] as usize];
+            let b = mesh.vertices[facet.vertices[1] as usize];
+            let mut out = FacetMaximum::default();
+            for (s, &t) in ts.iter().enumerate() {
+                let x = point_on(a, b, t);
+                let (mut u0, mut u1) = ([0.0; 2], [0.0; 2]);
+                velocity.eval(mesh, &basis, c0, x, &mut u0);
+                velocity.eval(
+                    mesh,
+                    &basis,
+                    c1,
+                    [x[0] + shift[0], x[1] + shift[1]],
+                    &mut u1,
+                );
+                let jump = ((u0[0] - u1[0]) * nrm[0] + (u0[1] - u1[1]) * nrm[1]).abs();
+                if s < nq {
+                    out.quadrature = out.quadrature.max(jump);
+                } else {
+                    out.endpoints = out.endpoints.max(jump);
+                }
+            }
+            Some(out)
+        })
+        .reduce(FacetMaximum::default, FacetMaximum::merge)
+}
+
+/// `max |u_h·n − ū_h·n|` over exterior (non-periodic) boundary facets.
+pub fn boundary_normal_leak(
+    mesh: &Mesh,
+    velocity: &DgField,
+    facet_velocity: &[f64],
+    space: &TraceSpace,
+) -> FacetMaximum {
+    assert_eq!(velocity.components, 2);
+    let basis = LagrangeTriangle::new(velocity.degree);
+    let (ts, nq) = facet_parameters(velocity.degree);
+    let trace = LagrangeInterval {
+        degree: space.degree,
+    };
+    (0..mesh.facets.len())
+        .into_par_iter()
+        .filter(|&f| mesh.is_exterior(f))
+        .map(|f| {
+            let facet = &mesh.facets[f];
+            let c = facet.cells[0] as usize;
+            let j = facet.local[0] as usize;
+            let nrm = mesh.facet_geometry(c)[j].normal;
+            let a = mesh.vertices[facet.vertices[0] as usize];
+            let b = mesh.vertices[facet.vertices[1] as usize];
+            let mut out = FacetMaximum::default();
+            let mut phib = [0.0; 4];
+            for (s, &t) in ts.iter().enumerate() {
+                let mut u = [0.0; 2];
+                velocity.eval(mesh, &basis, c, point_on(a, b, t), &mut u);
+                trace.eval_into(t, &mut phib);
+                let ub = facet_velocity_at(space, facet_velocity, c, j, &phib[..trace.dim()]);
+                let leak = ((u[0] - ub[0]) * nrm[0] + (u[1] - ub[1]) * nrm[1]).abs();
+                if s < nq {
+                    out.quadrature = out.quadrature.max(leak);
+                } else {
+                    out.endpoints = out.endpoints.max(leak);
+                }
+            }
+            out
+        })
+        .reduce(FacetMaximum::default, FacetMaximum::merge)
+}
+
+/// `‖u_h − u‖_{L²(Ω)}` against an exact velocity (rule of degree `2k + 6`).
+pub fn velocity_l2_error<F>(mesh: &Mesh, velocity: &DgField, exact: F) -> f64
+where
+    F: Fn([f64; 2]) -> [f64; 2] + Sync,
+{
+    let basis = LagrangeTriangle::new(velocity.degree);
+    let tables = CellTables::new(&basis, 2 * velocity.degree + 6);
+    velocity.l2_error(mesh, &tables, |x, out| out.copy_from_slice(&exact(x)))
+}
+
+/// `‖(p_h − p̄_h^Ω) − (p − p̄^Ω)‖_{L²(Ω)}`: the pressure error after subtracting the mean of
+/// each (the pressure is defined up to a constant when the gauge is pinned, §8.5, Q5).
+pub fn pressure_l2_error<F>(mesh: &Mesh, pressure: &DgField, exact: F) -> f64
+where
+    F: Fn([f64; 2]) -> f64 + Sync,
+{
+    let basis = LagrangeTriangle::new(pressure.degree);
+    let tables = CellTables::new(&basis, 2 * pressure.degree + 8);
+    let area = mesh.area();
+    let mean_h = pressure.integral(mesh, &tables)[0] / area;
+    let mean_exact = (0..mesh.num_cells())
+        .into_par_iter()
+        .map(|c| {
+            let g = mesh.cell_geometry(c);
+            (0..tables.num_points())
+                .map(|q| tables.weight(q, g) * exact(g.to_physical(tables.rule.points[q])))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / area;
+    pressure.l2_error(mesh, &tables, |x, out| {
+        out[0] = exact(x) - mean_exact + mean_h;
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{rectangle, Diagonal};
+
+    #[test]
+    fn diagnostics_detect_what_they_should() {
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [3, 3],
+            Diagonal::Crossed,
+            [true, false],
+        )
+        .unwrap();
+        let basis = LagrangeTriangle::new(2);
+        // u = (y², x²): divergence-free, in the space, and u·n = y² matches across the
+        // periodic (vertical) facets although u_y does not: zero divergence and jumps
+        let u = |x: [f64; 2], o: &mut [f64]| {
+            o[0] = x[1] * x[1];
+            o[1] = x[0] * x[0];
+        };
+        let f = DgField::interpolate(&mesh, &basis, 2, u);
+        assert!(divergence_l2(&mesh, &f) < 1e-14);
+        assert!(normal_jump_max(&mesh, &f).max() < 1e-14);
+        // u = (x, 0): divergence 1 → ‖∇·u‖ = 1; not periodic → jump at the periodic facets
+        let g = DgField::interpolate(&mesh, &basis, 2, |x, o| {
+            o[0] = x[0];
+            o[1] = 0.0;
+        });
+        assert!((divergence_l2(&mesh, &g) - 1.0).abs() < 1e-13);
+        let jump = normal_jump_max(&mesh, &g);
+        assert!((jump.quadrature - 1.0).abs() < 1e-13 && (jump.endpoints - 1.0).abs() < 1e-13);
+        // pressure error ignores constants
+        let pb = LagrangeTriangle::new(1);
+        let p = DgField::interpolate(&mesh, &pb, 1, |x, o| o[0] = x[0] + 5.0);
+        assert!(pressure_l2_error(&mesh, &p, |x| x[0]) < 1e-14);
+    }
+}

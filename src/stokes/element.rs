@@ -1,0 +1,581 @@
+//! Per-cell blocks of the HDG Stokes system (algorithm.md §8.3), as pure kernels that write
+//! into caller buffers and allocate nothing.
+//!
+//! With test functions `w = φ_i e_c` (row `2i + c`), trial `u = φ_j e_d` (column `2j + d`),
+//! `τ = 2μα/h_K`, outward normal `n`, facet basis `φ̄_r` and `∂_n φ = ∇φ·n`:
+//!
+//! ```text
+//! A_uu[ic, jd] = ∫ (ρ/Δt) δ_cd φ_i φ_j + ∫ μ (δ_cd ∇φ_i·∇φ_j + ∂_c φ_j ∂_d φ_i)       (2μ ε:ε)
+//!              + Σ_F∮ −μ φ_i (δ_cd ∂_nφ_j + n_d ∂_cφ_j) − μ φ_j (δ_cd ∂_nφ_i + n_c ∂_dφ_i)
+//!              + Σ_F∮ τ δ_cd φ_i φ_j
+//! B_up[ic, l]  = −∫ ψ_l ∂_c φ_i                                   (−∫ p ∇·w; its transpose is −∫ q ∇·u)
+//! G_u[ic, rd]  = Σ_F∮ −τ δ_cd φ_i φ̄_r + μ φ̄_r (δ_cd ∂_nφ_i + n_c ∂_dφ_i)   (2μ ū·ε(w)n)
+//! G_p[ic, r]   = Σ_F∮ φ̄_r n_c φ_i                                 (∮ p̄ n·w)
+//! B_S[rc, sd]  = Σ_F∮ (τ δ_cd + [Γ_fs] (P_fs/h_K) n_c n_d) φ̄_r φ̄_s
+//! B_S[rc, s]   = −Σ_F∮ φ̄_s n_c φ̄_r   (and its transpose for the (q̄, ū) block; (q̄, p̄) = 0)
+//! Q_S[ic]      = ∫ φ_i (ρ g_c + f_c + ρ u*_c/Δt)
+//! ```
+//!
+//! The whole local matrix `[[A_S, G_S], [G_Sᵀ, B_S]]` is symmetric (§8.3). Quadrature degrees
+//! follow §12: exact for polynomial coefficients (`ρ`, `μ`, `u*` of any DG degree).
+
+use super::spaces::StokesSpaces;
+use super::BodyForce;
+use crate::fem::{CellTables, FacetTables, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
+use crate::mesh::{CellGeometry, FacetGeometry};
+
+/// Polynomial degrees of the coefficient fields of one solve; they fix the quadrature (§12).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CoefficientDegrees {
+    /// Degree of the DG density `ρ`.
+    pub density: usize,
+    /// Degree of the DG viscosity `μ`.
+    pub viscosity: usize,
+    /// Degree of `u*` (`None`: steady).
+    pub previous_velocity: Option<usize>,
+    /// Whether an extra body force closure is present.
+    pub force: bool,
+}
+
+/// Degrees of exactness of the cell and facet rules.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QuadratureDegrees {
+    /// Triangle rule.
+    pub cell: usize,
+    /// Interval rule on each facet.
+    pub facet: usize,
+}
+
+impl QuadratureDegrees {
+    /// Exact degrees for velocity degree `k` (algorithm.md §12): cell
+    /// `max(2k−2, d_μ+2k−2, d_ρ+k, [d_ρ+2k, d_ρ+d_u*+k], [force])`, facet `d_μ + 2k`.
+    pub fn new(k: usize, c: CoefficientDegrees, force_quadrature_degree: usize) -> Self {
+        let mut cell = (2 * k - 2).max(c.viscosity + 2 * k - 2).max(c.density + k);
+        if let Some(du) = c.previous_velocity {
+            cell = cell.max(c.density + 2 * k).max(c.density + du + k);
+        }
+        if c.force {
+            cell = cell.max(force_quadrature_degree);
+        }
+        QuadratureDegrees {
+            cell,
+            facet: c.viscosity + 2 * k,
+        }
+    }
+}
+
+/// Basis tabulations of every field entering the Stokes kernel, for one set of coefficient
+/// degrees (rebuilt only when those change).
+#[derive(Clone, Debug)]
+pub struct ElementTables {
+    /// Velocity degree `k`.
+    pub degree: usize,
+    /// Coefficient degrees these tables were built for.
+    pub coefficients: CoefficientDegrees,
+    /// Rule degrees.
+    pub quadrature: QuadratureDegrees,
+    /// Cell velocity basis `P_k` at the cell rule.
+    pub velocity: CellTables,
+    /// Cell pressure basis `P_{k−1}` at the cell rule.
+    pub pressure: CellTables,
+    /// Density basis at the cell rule.
+    pub density: CellTables,
+    /// Viscosity basis at the cell rule.
+    pub viscosity: CellTables,
+    /// `u*` basis at the cell rule (unsteady only).
+    pub previous_velocity: Option<CellTables>,
+    /// `P_k` cell basis and `P_k` facet basis at the facet rule.
+    pub facet: FacetTables,
+    /// Viscosity basis at the facet rule.
+    pub facet_viscosity: FacetTables,
+}
+
+impl ElementTables {
+    /// Tables for velocity degree `k` and the given coefficient degrees.
+    pub fn new(k: usize, coefficients: CoefficientDegrees, force_quadrature_degree: usize) -> Self {
+        let quadrature = QuadratureDegrees::new(k, coefficients, force_quadrature_degree);
+        let pk = LagrangeTriangle::new(k);
+        let viscosity_basis = LagrangeTriangle::new(coefficients.viscosity);
+        ElementTables {
+            degree: k,
+            coefficients,
+            quadrature,
+            velocity: CellTables::new(&pk, quadrature.cell),
+            pressure: CellTables::new(&LagrangeTriangle::new(k - 1), quadrature.cell),
+            density: CellTables::new(
+                &LagrangeTriangle::new(coefficients.density),
+                quadrature.cell,
+            ),
+            viscosity: CellTables::new(&viscosity_basis, quadrature.cell),
+            previous_velocity: coefficients
+                .previous_velocity
+                .map(|d| CellTables::new(&LagrangeTriangle::new(d), quadrature.cell)),
+            facet: FacetTables::new(&pk, LagrangeInterval { degree: k }, quadrature.facet),
+            facet_viscosity: FacetTables::new(
+                &viscosity_basis,
+                LagrangeInterval { degree: 0 },
+                quadrature.facet,
+            ),
+        }
+    }
+}
+
+/// Everything the kernel needs to know about one cell.
+#[derive(Clone, Copy, Debug)]
+pub struct CellData<'a> {
+    /// Affine geometry (`h_K = geometry.diameter`).
+    pub geometry: &'a CellGeometry,
+    /// The three facets seen from this cell.
+    pub facets: &'a [FacetGeometry; 3],
+    /// `velocity_nodes[j][r]`: position in the cell's facet-velocity trace dofs of node `r`
+    /// (canonical order) of local facet `j`.
+    pub velocity_nodes: [[usize; 4]; 3],
+    /// Same for the facet pressure.
+    pub pressure_nodes: [[usize; 4]; 3],
+    /// Whether local facet `j` carries the penalty free-slip term.
+    pub free_slip: [bool; 3],
+    /// Nodal density values of the cell.
+    pub density: &'a [f64],
+    /// Nodal viscosity values of the cell.
+    pub viscosity: &'a [f64],
+    /// Nodal `u*` values of the cell (2 interleaved components), unsteady only.
+    pub previous_velocity: Option<&'a [f64]>,
+}
+
+/// Scalar parameters of the kernel.
+#[derive(Clone, Copy)]
+pub struct KernelParameters<'a> {
+    /// Interior penalty `α`.
+    pub alpha: f64,
+    /// Free-slip penalty `P_fs`.
+    pub free_slip_penalty: f64,
+    /// `Δt` (`None`: steady).
+    pub dt: Option<f64>,
+    /// Gravity `g`.
+    pub gravity: [f64; 2],
+    /// Extra body force `f(x)`.
+    pub force: Option<BodyForce<'a>>,
+}
+
+/// The blocks of §8.3 for one cell, row-major (row = test function).
+#[derive(Clone, Debug, Default)]
+pub struct StokesBlocks {
+    /// Cell velocity unknowns `n_u = 2 dim P_k`.
+    pub nu: usize,
+    /// Cell pressure unknowns `n_p = dim P_{k−1}`.
+    pub np: usize,
+    /// Facet-velocity unknowns of the cell `n_ū`.
+    pub nub: usize,
+    /// Facet unknowns of the cell `n_f = n_ū + n_p̄`.
+    pub nf: usize,
+    /// `A_uu`, `n_u × n_u`.
+    pub a: Vec<f64>,
+    /// `B_up`, `n_u × n_p`.
+    pub b: Vec<f64>,
+    /// Velocity rows of `G_S` (its pressure rows are zero), `n_u × n_f`.
+    pub g: Vec<f64>,
+    /// `B_S`, `n_f × n_f`.
+    pub bf: Vec<f64>,
+    /// Velocity rows of `Q_S` (its pressure rows are zero), `n_u`.
+    pub q: Vec<f64>,
+}
+
+impl StokesBlocks {
+    /// Zeroed blocks sized for `spaces`.
+    pub fn new(spaces: &StokesSpaces) -> Self {
+        let nu = spaces.cell_velocity_dim();
+        let np = spaces.cell_pressure_dim();
+        let nub = spaces.cell_facet_velocity_dim();
+        let nf = spaces.condensed_local_dim();
+        StokesBlocks {
+            nu,
+            np,
+            nub,
+            nf,
+            a: vec![0.0; nu * nu],
+            b: vec![0.0; nu * np],
+            g: vec![0.0; nu * nf],
+            bf: vec![0.0; nf * nf],
+            q: vec![0.0; nu],
+        }
+    }
+    fn clear(&mut self) {
+        for v in [
+            &mut self.a,
+            &mut self.b,
+            &mut self.g,
+            &mut self.bf,
+            &mut self.q,
+        ] {
+            v.iter_mut().for_each(|x| *x = 0.0);
+        }
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Computes all blocks of §8.3 for one cell into `blocks` (overwritten). Allocates nothing.
+///
+/// # Panics
+/// If `blocks` was sized for other spaces than `tables` (a bug, not a data error).
+pub fn cell_blocks(
+    tables: &ElementTables,
+    cell: &CellData,
+    params: &KernelParameters,
+    blocks: &mut StokesBlocks,
+) {
+    let n = tables.velocity.num_basis;
+    let np = tables.pressure.num_basis;
+    let (nu, nf, nub) = (2 * n, blocks.nf, blocks.nub);
+    assert_eq!(blocks.nu, nu);
+    assert_eq!(blocks.np, np);
+    blocks.clear();
+    let geo = cell.geometry;
+    let mut grad = [[0.0; 2]; MAX_BASIS];
+
+    // ---- cell integrals ----
+    for q in 0..tables.velocity.num_points() {
+        let w = tables.velocity.weight(q, geo);
+        let phi = tables.velocity.phi_at(q);
+        for (i, g) in grad.iter_mut().enumerate().take(n) {
+            *g = geo.push_gradient(tables.velocity.dphi[q * n + i]);
+        }
+        let rho = dot(tables.density.phi_at(q), cell.density);
+        let mu = dot(tables.viscosity.phi_at(q), cell.viscosity);
+        let mass = params.dt.map_or(0.0, |dt| rho / dt);
+        for i in 0..n {
+            let gi = grad[i];
+            for j in 0..n {
+                let gj = grad[j];
+                let gg = gi[0] * gj[0] + gi[1] * gj[1];
+                let m = mass * phi[i] * phi[j];
+                let (r0, r1) = (2 * i * nu, (2 * i + 1) * nu);
+                blocks.a[r0 + 2 * j] += w * (m + mu * (gg + gj[0] * gi[0]));
+                blocks.a[r0 + 2 * j + 1] += w * mu * gj[0] * gi[1];
+                blocks.a[r1 + 2 * j] += w * mu * gj[1] * gi[0];
+                blocks.a[r1 + 2 * j + 1] += w * (m + mu * (gg + gj[1] * gi[1]));
+            }
+        }
+        let psi = tables.pressure.phi_at(q);
+        for i in 0..n {
+            for c in 0..2 {
+                for l in 0..np {
+                    blocks.b[(2 * i + c) * np + l] -= w * psi[l] * grad[i][c];
+                }
+            }
+        }
+        // right side: ρ g + f + ρ u*/Δt
+        let mut f = [rho * params.gravity[0], rho * params.gravity[1]];
+        if let Some(force) = params.force {
+            let extra = force(geo.to_physical(tables.velocity.rule.points[q]));
+            f[0] += extra[0];
+            f[1] += extra[1];
+        }
+        if let (Some(dt), Some(us), Some(t)) = (
+            params.dt,
+            cell.previous_velocity,
+            tables.previous_velocity.as_ref(),
+        ) {
+            let chi = t.phi_at(q);
+            for (l, x) in chi.iter().enumerate() {
+                f[0] += rho * x * us[2 * l] / dt;
+                f[1] += rho * x * us[2 * l + 1] / dt;
+            }
+        }
+        for i in 0..n {
+            blocks.q[2 * i] += w * phi[i] * f[0];
+            blocks.q[2 * i + 1] += w * phi[i] * f[1];
+        }
+    }
+
+    // ---- facet integrals ----
+    let h = geo.diameter;
+    let ft = &tables.facet;
+    let m = ft.num_facet_basis;
+    for j in 0..3 {
+        let fg = &cell.facets[j];
+        let nrm = fg.normal;
+        let pfs = if cell.free_slip[j] {
+            params.free_slip_penalty / h
+        } else {
+            0.0
+        };
+        let vnode = &cell.velocity_nodes[j];
+        let pnode = &cell.pressure_nodes[j];
+        for q in 0..ft.num_points() {
+            let w = ft.weight(q, fg);
+            let phi = ft.cell_phi(j, fg, q);
+            let dphi = ft.cell_dphi(j, fg, q);
+            for (i, g) in grad.iter_mut().enumerate().take(n) {
+                *g = geo.push_gradient(dphi[i]);
+            }
+            let mut dn = [0.0; MAX_BASIS];
+            for i in 0..n {
+                dn[i] = grad[i][0] * nrm[0] + grad[i][1] * nrm[1];
+            }
+            let mu = dot(tables.facet_viscosity.cell_phi(j, fg, q), cell.viscosity);
+            let tau = 2.0 * mu * params.alpha / h;
+            let phib = ft.facet_phi(q);
+            // A_uu facet terms
+            for i in 0..n {
+                for jj in 0..n {
+                    for c in 0..2 {
+                        for d in 0..2 {
+                            let delta = if c == d { 1.0 } else { 0.0 };
+                            let v = -mu * phi[i] * (delta * dn[jj] + nrm[d] * grad[jj][c])
+                                - mu * phi[jj] * (delta * dn[i] + nrm[c] * grad[i][d])
+                                + tau * delta * phi[i] * phi[jj];
+                            blocks.a[(2 * i + c) * nu + 2 * jj + d] += w * v;
+                        }
+                    }
+                }
+            }
+            // G_S velocity rows: (w, ū) and (w, p̄)
+            for i in 0..n {
+                for c in 0..2 {
+                    let row = (2 * i + c) * nf;
+                    for r in 0..m {
+                        for d in 0..2 {
+                            let delta = if c == d { 1.0 } else { 0.0 };
+                            let v = -tau * delta * phi[i] * phib[r]
+                                + mu * phib[r] * (delta * dn[i] + nrm[c] * grad[i][d]);
+                            blocks.g[row + 2 * vnode[r] + d] += w * v;
+                        }
+                        blocks.g[row + nub + pnode[r]] += w * phib[r] * nrm[c] * phi[i];
+                    }
+                }
+            }
+            // B_S: (w̄, ū), (w̄, p̄), (q̄, ū)
+            for r in 0..m {
+                for c in 0..2 {
+                    let row = (2 * vnode[r] + c) * nf;
+                    for s in 0..m {
+                        for d in 0..2 {
+                            let delta = if c == d { 1.0 } else { 0.0 };
+                            let v = (tau * delta + pfs * nrm[c] * nrm[d]) * phib[r] * phib[s];
+                            blocks.bf[row + 2 * vnode[s] + d] += w * v;
+                        }
+                        let v = -w * phib[s] * nrm[c] * phib[r];
+                        blocks.bf[row + nub + pnode[s]] += v;
+                        blocks.bf[(nub + pnode[s]) * nf + 2 * vnode[r] + c] += v;
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fem::TraceKind;
+    use crate::linalg::cholesky_in_place;
+    use crate::mesh::{rectangle, Diagonal, Mesh};
+
+    fn setup(k: usize, kind: TraceKind, diag: Diagonal) -> (Mesh, StokesSpaces) {
+        let mesh = rectangle([[0.0, 0.0], [1.0, 0.7]], [2, 2], diag, [false; 2]).unwrap();
+        let spaces = StokesSpaces::new(&mesh, k, kind).unwrap();
+        (mesh, spaces)
+    }
+
+    fn cell_data<'a>(
+        mesh: &'a Mesh,
+        spaces: &StokesSpaces,
+        c: usize,
+        rho: &'a [f64],
+        mu: &'a [f64],
+        us: Option<&'a [f64]>,
+    ) -> CellData<'a> {
+        let k = spaces.degree;
+        let mut vn = [[0; 4]; 3];
+        let mut pn = [[0; 4]; 3];
+        for j in 0..3 {
+            for r in 0..=k {
+                vn[j][r] = spaces.facet_velocity.facet_node(c, j, r);
+                pn[j][r] = spaces.facet_pressure.facet_node(c, j, r);
+            }
+        }
+        CellData {
+            geometry: mesh.cell_geometry(c),
+            facets: mesh.facet_geometry(c),
+            velocity_nodes: vn,
+            pressure_nodes: pn,
+            free_slip: [false, true, false],
+            density: rho,
+            viscosity: mu,
+            previous_velocity: us,
+        }
+    }
+
+    fn params(dt: Option<f64>, k: usize) -> KernelParameters<'static> {
+        KernelParameters {
+            alpha: 6.0 * (k * k) as f64,
+            free_slip_penalty: 1e3,
+            dt,
+            gravity: [0.0, 0.0],
+            force: None,
+        }
+    }
+
+    fn coeffs(dt: Option<f64>) -> CoefficientDegrees {
+        CoefficientDegrees {
+            density: 1,
+            viscosity: 1,
+            previous_velocity: dt.map(|_| 0),
+            force: false,
+        }
+    }
+
+    #[test]
+    fn local_matrix_is_symmetric_and_a_uu_is_spd() {
+        for k in 1..=3 {
+            for kind in [TraceKind::Continuous, TraceKind::Discontinuous] {
+                for diag in [Diagonal::Right, Diagonal::Crossed] {
+                    for dt in [None, Some(0.1)] {
+                        let (mesh, spaces) = setup(k, kind, diag);
+                        let tables = ElementTables::new(k, coeffs(dt), 2 * k + 2);
+                        let rho = [1.0, 2.0, 3.0];
+                        let mu = [1.0, 0.5, 2.0];
+                        let us = [0.0, 0.0];
+                        let mut b = StokesBlocks::new(&spaces);
+                        let cd = cell_data(&mesh, &spaces, 1, &rho, &mu, dt.map(|_| &us[..]));
+                        cell_blocks(&tables, &cd, &params(dt, k), &mut b);
+                        let (nu, nf) = (b.nu, b.nf);
+                        let scale = b.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                        for i in 0..nu {
+                            for j in 0..nu {
+                                assert!((b.a[i * nu + j] - b.a[j * nu + i]).abs() < 1e-13 * scale);
+                            }
+                        }
+                        let scale_f = b.bf.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                        for i in 0..nf {
+                            for j in 0..nf {
+                                let e = (b.bf[i * nf + j] - b.bf[j * nf + i]).abs();
+                                assert!(e < 1e-13 * scale_f, "k {k} B_S ({i},{j})");
+                            }
+                        }
+                        let mut l = b.a.clone();
+                        assert!(
+                            cholesky_in_place(&mut l, nu, 1e-12).is_ok(),
+                            "A_uu SPD, k {k}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// Facet unknowns of a cell from functions of x: ū = u_bar(x), p̄ = p_bar(x) at nodes.
+    fn facet_vector(
+        mesh: &Mesh,
+        spaces: &StokesSpaces,
+        c: usize,
+        u_bar: impl Fn([f64; 2]) -> [f64; 2],
+        p_bar: impl Fn([f64; 2]) -> f64,
+    ) -> Vec<f64> {
+        let k = spaces.degree;
+        let nub = spaces.cell_facet_velocity_dim();
+        let mut x = vec![0.0; spaces.condensed_local_dim()];
+        for j in 0..3 {
+            let f = mesh.cell_facets[c][j] as usize;
+            let [a, bv] = mesh.facets[f].vertices;
+            let (pa, pb) = (mesh.vertices[a as usize], mesh.vertices[bv as usize]);
+            for r in 0..=k {
+                let t = r as f64 / k as f64;
+                let p = [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])];
+                let v = u_bar(p);
+                let av = spaces.facet_velocity.facet_node(c, j, r);
+                x[2 * av] = v[0];
+                x[2 * av + 1] = v[1];
+                x[nub + spaces.facet_pressure.facet_node(c, j, r)] = p_bar(p);
+            }
+        }
+        x
+    }
+
+    /// Exact polynomial solution in the space ⇒ the local momentum rows hold exactly:
+    /// `A u + B p + G X̄ = Q` with ū, p̄ the traces of u, p and `f = −∇·(2μ ε(u)) + ∇p`.
+    #[test]
+    fn local_momentum_consistent_for_polynomial_solution() {
+        for k in 1..=3 {
+            let (mesh, spaces) = setup(k, TraceKind::Continuous, Diagonal::Right);
+            let tables = ElementTables::new(
+                k,
+                CoefficientDegrees {
+                    density: 0,
+                    viscosity: 0,
+                    previous_velocity: None,
+                    force: true,
+                },
+                2 * k + 2,
+            );
+            let mu = [0.7];
+            let rho = [1.0];
+            // u = (x + 2y, 3x − y) (linear, div-free), p = 0.5 + (k ≥ 2: x − 2y)
+            let u = |x: [f64; 2]| [x[0] + 2.0 * x[1], 3.0 * x[0] - x[1]];
+            let lin = if k >= 2 { 1.0 } else { 0.0 };
+            let p = move |x: [f64; 2]| 0.5 + lin * (x[0] - 2.0 * x[1]);
+            let force = move |_x: [f64; 2]| [lin, -2.0 * lin];
+            let mut pr = params(None, k);
+            pr.force = Some(&force);
+            let c = 2;
+            let cd = cell_data(&mesh, &spaces, c, &rho, &mu, None);
+            let mut b = StokesBlocks::new(&spaces);
+            cell_blocks(&tables, &cd, &pr, &mut b);
+            let g = mesh.cell_geometry(c);
+            let xu: Vec<f64> = spaces
+                .velocity_basis
+                .nodes
+                .iter()
+                .flat_map(|xi| u(g.to_physical(*xi)))
+                .collect();
+            let xp: Vec<f64> = spaces
+                .pressure_basis
+                .nodes
+                .iter()
+                .map(|xi| p(g.to_physical(*xi)))
+                .collect();
+            let xf = facet_vector(&mesh, &spaces, c, u, p);
+            for row in 0..b.nu {
+                let mut r = -b.q[row];
+                r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
+                r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
+                r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
+                assert!(r.abs() < 1e-12, "k {k} row {row}: residual {r:e}");
+            }
+        }
+    }
+
+    /// The mass term: for constant u = ū = (1, 0), `A u + G ū = ∫ ρ φ_i e_x/Δt`, whose sum is
+    /// `ρ̄ |K| / Δt` (hand value).
+    #[test]
+    fn mass_term_hand_value() {
+        let k = 2;
+        let (mesh, spaces) = setup(k, TraceKind::Discontinuous, Diagonal::Left);
+        let dt = 0.25;
+        let tables = ElementTables::new(k, coeffs(Some(dt)), 6);
+        let rho = [2.0, 2.0, 2.0];
+        let mu = [1.0, 1.0, 1.0];
+        let us = [0.0, 0.0];
+        let c = 0;
+        let cd = cell_data(&mesh, &spaces, c, &rho, &mu, Some(&us));
+        let mut b = StokesBlocks::new(&spaces);
+        cell_blocks(&tables, &cd, &params(Some(dt), k), &mut b);
+        let xu: Vec<f64> = (0..b.nu)
+            .map(|i| if i % 2 == 0 { 1.0 } else { 0.0 })
+            .collect();
+        let xf = facet_vector(&mesh, &spaces, c, |_| [1.0, 0.0], |_| 0.0);
+        let mut total = [0.0; 2];
+        for row in 0..b.nu {
+            let r = dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu)
+                + dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
+            total[row % 2] += r;
+        }
+        let area = mesh.cell_geometry(c).area();
+        assert!((total[0] - 2.0 * area / dt).abs() < 1e-13, "{}", total[0]);
+        assert!(total[1].abs() < 1e-13);
+    }
+}

@@ -1,0 +1,173 @@
+//! Manufactured solutions for the Stokes tests and the convergence study (algorithm.md §13.5).
+//!
+//! With `a(s) = s²(1−s)²`, the velocity of the reference unit tests is
+//! `U = (a(x) a'(y), −a(y) a'(x))` (`a'(s) = 2s − 6s² + 4s³`), divergence-free and zero on the
+//! boundary of the unit square, with pressure `P = x(1 − x)`.
+//!
+//! * steady: `ν = 1`, `f = ∇P − ∇·(2ν ε(U)) = ∇P − ν ΔU`;
+//! * unsteady (§13.5): `u = sin t U`, `p = sin t P`, `f = cos t U + sin t (∇P − ΔU)`;
+//! * variable coefficients (ours): `ρ = 2 + cos πx cos πy`, `μ = 2 + cos πx sin πy` (both
+//!   ranging over `[1, 3]`), one Backward-Euler step from `u* = U/2` with gravity `g`:
+//!   `f = ρ (U − U/2)/Δt − 2 ε(U) ∇μ − μ ΔU + ∇P − ρ g`, so that `(U, P)` solves §8.1 exactly.
+
+use std::f64::consts::PI;
+
+fn a(s: f64) -> f64 {
+    s * s * (1.0 - s) * (1.0 - s)
+}
+fn da(s: f64) -> f64 {
+    2.0 * s - 6.0 * s * s + 4.0 * s * s * s
+}
+fn d2a(s: f64) -> f64 {
+    2.0 - 12.0 * s + 12.0 * s * s
+}
+fn d3a(s: f64) -> f64 {
+    -12.0 + 24.0 * s
+}
+
+/// The velocity `U(x)` of §13.5.
+pub fn velocity(x: [f64; 2]) -> [f64; 2] {
+    [a(x[0]) * da(x[1]), -a(x[1]) * da(x[0])]
+}
+
+/// `∇U`, `grad[r][c] = ∂_c U_r`.
+pub fn velocity_gradient(x: [f64; 2]) -> [[f64; 2]; 2] {
+    let (s, t) = (x[0], x[1]);
+    [
+        [da(s) * da(t), a(s) * d2a(t)],
+        [-a(t) * d2a(s), -da(t) * da(s)],
+    ]
+}
+
+/// `ΔU`.
+pub fn velocity_laplacian(x: [f64; 2]) -> [f64; 2] {
+    let (s, t) = (x[0], x[1]);
+    [
+        d2a(s) * da(t) + a(s) * d3a(t),
+        -a(t) * d3a(s) - d2a(t) * da(s),
+    ]
+}
+
+/// The pressure `P(x) = x(1 − x)` of §13.5.
+pub fn pressure(x: [f64; 2]) -> f64 {
+    x[0] * (1.0 - x[0])
+}
+
+/// `∇P`.
+pub fn pressure_gradient(x: [f64; 2]) -> [f64; 2] {
+    [1.0 - 2.0 * x[0], 0.0]
+}
+
+/// Steady force `f = ∇P − ν ΔU` for constant viscosity `ν` (§13.5).
+pub fn steady_force(nu: f64, x: [f64; 2]) -> [f64; 2] {
+    let l = velocity_laplacian(x);
+    let g = pressure_gradient(x);
+    [g[0] - nu * l[0], g[1] - nu * l[1]]
+}
+
+/// Unsteady force of §13.5 at time `t` (`ν = 1`): `cos t U + sin t (∇P − ΔU)`.
+pub fn unsteady_force(t: f64, x: [f64; 2]) -> [f64; 2] {
+    let u = velocity(x);
+    let s = steady_force(1.0, x);
+    [
+        t.cos() * u[0] + t.sin() * s[0],
+        t.cos() * u[1] + t.sin() * s[1],
+    ]
+}
+
+/// The variable-density, variable-viscosity Backward-Euler problem (module docs).
+#[derive(Clone, Copy, Debug)]
+pub struct VariableCoefficients {
+    /// Time step `Δt`.
+    pub dt: f64,
+    /// Gravity `g`.
+    pub gravity: [f64; 2],
+}
+
+impl VariableCoefficients {
+    /// Density `ρ = 2 + cos πx cos πy ∈ [1, 3]`.
+    pub fn density(x: [f64; 2]) -> f64 {
+        2.0 + (PI * x[0]).cos() * (PI * x[1]).cos()
+    }
+    /// Viscosity `μ = 2 + cos πx sin πy ∈ [1, 3]`.
+    pub fn viscosity(x: [f64; 2]) -> f64 {
+        2.0 + (PI * x[0]).cos() * (PI * x[1]).sin()
+    }
+    /// `∇μ`.
+    pub fn viscosity_gradient(x: [f64; 2]) -> [f64; 2] {
+        [
+            -PI * (PI * x[0]).sin() * (PI * x[1]).sin(),
+            PI * (PI * x[0]).cos() * (PI * x[1]).cos(),
+        ]
+    }
+    /// `u* = U/2`.
+    pub fn previous_velocity(x: [f64; 2]) -> [f64; 2] {
+        let u = velocity(x);
+        [0.5 * u[0], 0.5 * u[1]]
+    }
+    /// `f = ρ (U − u*)/Δt − 2 ε(U)∇μ − μ ΔU + ∇P − ρ g`.
+    pub fn force(&self, x: [f64; 2]) -> [f64; 2] {
+        let rho = Self::density(x);
+        let mu = Self::viscosity(x);
+        let dmu = Self::viscosity_gradient(x);
+        let u = velocity(x);
+        let us = Self::previous_velocity(x);
+        let g = velocity_gradient(x);
+        let l = velocity_laplacian(x);
+        let dp = pressure_gradient(x);
+        let mut f = [0.0; 2];
+        for r in 0..2 {
+            let strain_dmu: f64 = (0..2).map(|c| (g[r][c] + g[c][r]) * dmu[c]).sum();
+            f[r] = rho * (u[r] - us[r]) / self.dt - strain_dmu - mu * l[r] + dp[r]
+                - rho * self.gravity[r];
+        }
+        f
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Derivatives against central differences; divergence-free; zero on the boundary.
+    #[test]
+    fn derivatives_are_consistent() {
+        let h = 1e-5;
+        for x in [[0.3, 0.7], [0.11, 0.52], [0.9, 0.2]] {
+            let g = velocity_gradient(x);
+            for c in 0..2 {
+                let mut xp = x;
+                let mut xm = x;
+                xp[c] += h;
+                xm[c] -= h;
+                for r in 0..2 {
+                    let fd = (velocity(xp)[r] - velocity(xm)[r]) / (2.0 * h);
+                    assert!((fd - g[r][c]).abs() < 1e-8);
+                }
+                let fd = (VariableCoefficients::viscosity(xp)
+                    - VariableCoefficients::viscosity(xm))
+                    / (2.0 * h);
+                assert!((fd - VariableCoefficients::viscosity_gradient(x)[c]).abs() < 1e-8);
+            }
+            assert!((g[0][0] + g[1][1]).abs() < 1e-15);
+            let l = velocity_laplacian(x);
+            for r in 0..2 {
+                let mut lap = 0.0;
+                for c in 0..2 {
+                    let mut xp = x;
+                    let mut xm = x;
+                    xp[c] += 1e-4;
+                    xm[c] -= 1e-4;
+                    lap += (velocity(xp)[r] - 2.0 * velocity(x)[r] + velocity(xm)[r]) / 1e-8;
+                }
+                assert!((lap - l[r]).abs() < 1e-6, "{lap} {}", l[r]);
+            }
+        }
+        for t in [0.0, 0.4, 1.0] {
+            for x in [[t, 0.0], [t, 1.0], [0.0, t], [1.0, t]] {
+                let u = velocity(x);
+                assert!(u[0].abs() < 1e-15 && u[1].abs() < 1e-15);
+            }
+        }
+    }
+}

@@ -1,0 +1,225 @@
+//! HDG Stokes step with variable density and viscosity (algorithm.md §8), whose cell velocity is
+//! pointwise divergence-free and normal-continuous (§3.1).
+//!
+//! Each call solves one Backward-Euler step (§8.1)
+//!
+//! ```text
+//!   ρ (u − u*)/Δt − ∇·(2μ ε(u)) + ∇p = ρ g + f,     ∇·u = 0,
+//! ```
+//!
+//! or its steady form (no `1/Δt` terms), for `(u_h, p_h, ū_h, p̄_h)` in
+//! `[DG P_k]² × DG P_{k−1} × [CG P_k on the skeleton]² (or [DGT P_k]²) × DGT P_k` (§3). The weak
+//! forms are those of §8.2, term by term and sign by sign:
+//!
+//! ```text
+//! local momentum  ∫ρ u·w/Δt + ∫2μ ε(u):ε(w) − ∫p ∇·w − Σ_K∮ 2μ ε(u)n·w − Σ_K∮ 2μ (u − ū)·ε(w)n
+//!                 + Σ_K∮ (2μα/h_K)(u − ū)·w + Σ_K∮ p̄ n·w  =  ∫ρ g·w + ∫ f·w + ∫ρ u*·w/Δt
+//! local mass      −∫ q ∇·u = 0
+//! global momentum Σ_K∮ (2μ ε(u)n − (2μα/h_K)(u − ū) − p̄ n)·w̄ + ∫_Γfs (P_fs/h_K)(ū·n)(w̄·n) = 0
+//! global mass     Σ_K∮ (u − ū)·n q̄ = 0
+//! ```
+//!
+//! with `α = 6k²` and `h_K` the cell diameter. The extra body force `f` (per unit volume, not
+//! multiplied by ρ) exists for manufactured solutions. Per cell the local unknowns
+//! `X_K = (u_K, p_K)` are eliminated (§8.3–§8.4):
+//!
+//! ```text
+//!   (Σ_K B_S,K − G_S,Kᵀ A_S,K⁻¹ G_S,K) X̄ = −Σ_K G_S,Kᵀ A_S,K⁻¹ Q_S,K,
+//!   X_K = A_S,K⁻¹ (Q_S,K − G_S,K X̄_K),
+//! ```
+//!
+//! and the symmetric indefinite condensed system in `X̄ = (ū, p̄)` is factorised by a sparse
+//! `LDLᵀ` with the expected pivot signs (+1 velocity, −1 pressure), whose symbolic analysis is
+//! done once per mesh and space ([`StokesSolver`]).
+//!
+//! Files: [`spaces`] (function spaces and the condensed numbering), [`element`] (the per-cell
+//! blocks of §8.3, pure kernels), [`condense`] (§8.4 on one cell), [`bc`] (§8.5: velocity
+//! conditions and the pressure gauge), [`solver`] (assembly loop, factorisation, back
+//! substitution), [`diagnostics`] (divergence, normal jumps, errors), [`manufactured`] (exact
+//! solutions of §13.5 and a variable-coefficient one), [`convergence`] (the
+//! `pmflow convergence` study).
+
+pub mod assemble;
+pub mod bc;
+pub mod condense;
+pub mod convergence;
+pub mod diagnostics;
+pub mod element;
+pub mod manufactured;
+pub mod solver;
+pub mod spaces;
+
+pub use bc::{BoundaryConditions, PressureGauge, WallCondition};
+pub use solver::{StokesSolution, StokesSolver, StokesStatistics};
+pub use spaces::StokesSpaces;
+
+use crate::fem::{DgField, TraceKind};
+use crate::linalg::LinalgError;
+use crate::mesh::{Mesh, MeshError, Side};
+
+/// Parameters of the discretisation (algorithm.md §8.2, §8.5).
+#[derive(Clone, Debug)]
+pub struct StokesParameters {
+    /// Polynomial degree `k` of the cell velocity (1 ≤ k ≤ 3); the cell pressure has `k − 1`.
+    pub degree: usize,
+    /// Interior penalty `α` of the `2μα/h_K` terms (reference value `6k²`).
+    pub penalty: f64,
+    /// Facet velocity space: `Continuous` (CG[facet], the applications) or `Discontinuous`
+    /// (DGT, the reference unit tests).
+    pub facet_velocity: TraceKind,
+    /// `P_fs` of the penalty free-slip term `(P_fs/h_K)(ū·n)(w̄·n)` (reference `1e12`).
+    pub free_slip_penalty: f64,
+    /// Degree of exactness of the cell rule used for the extra body force `f` (a closure, not a
+    /// polynomial); the rule actually used is the largest of this and the degrees of §12.
+    pub force_quadrature_degree: usize,
+    /// Steps of iterative refinement `x += A⁻¹(b − A x)` after the direct solve.
+    pub refinement_steps: usize,
+    /// Largest accepted relative residual `‖b − A x‖/‖b‖` of the condensed system; a larger one
+    /// is reported as [`StokesError::Inaccurate`] (a broken-down `LDLᵀ` shows up here).
+    pub residual_tolerance: f64,
+}
+
+impl StokesParameters {
+    /// Reference parameters for degree `k`: `α = 6k²`, CG[facet] velocity, `P_fs = 1e12`,
+    /// force rule of degree `2k + 2`, one refinement step, residual tolerance `1e-10`.
+    pub fn new(k: usize) -> Self {
+        StokesParameters {
+            degree: k,
+            penalty: 6.0 * (k * k) as f64,
+            facet_velocity: TraceKind::Continuous,
+            free_slip_penalty: 1e12,
+            force_quadrature_degree: 2 * k + 2,
+            refinement_steps: 1,
+            residual_tolerance: 1e-10,
+        }
+    }
+    /// Same, with the given facet velocity space.
+    pub fn with_facet_velocity(mut self, kind: TraceKind) -> Self {
+        self.facet_velocity = kind;
+        self
+    }
+}
+
+/// The Backward-Euler data of one unsteady step (algorithm.md §8.1).
+#[derive(Clone, Copy, Debug)]
+pub struct BackwardEuler<'a> {
+    /// Time step `Δt > 0`.
+    pub dt: f64,
+    /// `u*`: the velocity the mass term `ρ(u − u*)/Δt` relaxes from (DG, 2 components, any
+    /// degree ≤ 3).
+    pub previous_velocity: &'a DgField,
+}
+
+/// Extra body force `f(x)` per unit volume (not multiplied by ρ).
+pub type BodyForce<'a> = &'a (dyn Fn([f64; 2]) -> [f64; 2] + Sync);
+
+/// Inputs of one Stokes solve (algorithm.md §8.1).
+#[derive(Clone, Copy)]
+pub struct StokesInputs<'a> {
+    /// Density `ρ` (scalar DG field, any degree ≤ 3).
+    pub density: &'a DgField,
+    /// Dynamic viscosity `μ` (scalar DG field, any degree ≤ 3; e.g. `μ = ρν`).
+    pub viscosity: &'a DgField,
+    /// `Some`: Backward-Euler step; `None`: steady Stokes (no `1/Δt` terms).
+    pub time_step: Option<BackwardEuler<'a>>,
+    /// Gravity `g` of the body force `ρ g`.
+    pub gravity: [f64; 2],
+    /// Optional extra body force `f(x)` (manufactured solutions).
+    pub force: Option<BodyForce<'a>>,
+}
+
+/// Errors of the Stokes solver, with the cell, facet or side they concern.
+#[derive(Debug, thiserror::Error)]
+pub enum StokesError {
+    /// A polynomial degree outside 1..=3.
+    #[error("unsupported Stokes degree k = {0} (supported: 1 ≤ k ≤ 3)")]
+    UnsupportedDegree(usize),
+    /// An invalid scalar parameter.
+    #[error("invalid parameter {name} = {value} ({expected})")]
+    InvalidParameter {
+        /// Parameter name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is required.
+        expected: &'static str,
+    },
+    /// An input field of the wrong shape.
+    #[error("input field {field}: expected {expected}, got {found}")]
+    FieldShape {
+        /// Which input.
+        field: &'static str,
+        /// Expected shape.
+        expected: String,
+        /// Found shape.
+        found: String,
+    },
+    /// The mesh passed to a call is not the one the solver was built for.
+    #[error("mesh mismatch: solver built for {expected}, called with {found}")]
+    MeshMismatch {
+        /// Solver mesh summary.
+        expected: String,
+        /// Given mesh summary.
+        found: String,
+    },
+    /// The boundary conditions do not match the mesh (periodicity).
+    #[error("boundary condition on side {side:?}: {reason}")]
+    BoundaryMismatch {
+        /// The side.
+        side: Side,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// An exterior facet that lies on no side of the bounding box.
+    #[error("exterior facet {facet} lies on no side of the bounding box; cannot assign a boundary condition")]
+    UntaggedBoundaryFacet {
+        /// Facet index.
+        facet: usize,
+    },
+    /// A prescribed-velocity side without a velocity function.
+    #[error("side {side:?} has a prescribed velocity but no velocity function was given")]
+    MissingBoundaryVelocity {
+        /// The side.
+        side: Side,
+    },
+    /// The local saddle-point block `A_S,K` of a cell could not be factorised (e.g. `μ ≤ 0`).
+    #[error("local Stokes block of cell {cell} is singular: {source}")]
+    LocalSolve {
+        /// Cell index.
+        cell: usize,
+        /// The dense factorisation error.
+        source: LinalgError,
+    },
+    /// A non-finite coefficient or result in a cell.
+    #[error("non-finite {what} in cell {cell}")]
+    NonFinite {
+        /// Cell index.
+        cell: usize,
+        /// Which quantity.
+        what: &'static str,
+    },
+    /// The sparse factorisation of the condensed system failed.
+    #[error("condensed Stokes factorisation failed: {0}")]
+    Factorization(LinalgError),
+    /// The condensed solve is not accurate (relative residual above tolerance).
+    #[error("condensed Stokes solve inaccurate: relative residual {residual:e} > {tolerance:e}")]
+    Inaccurate {
+        /// Relative residual.
+        residual: f64,
+        /// Tolerance.
+        tolerance: f64,
+    },
+    /// Building a mesh failed (convergence study).
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// An invalid convergence configuration.
+    #[error("invalid convergence case: {0}")]
+    Config(String),
+}
+
+/// The constant scalar field `value` as a DG P_0 field (e.g. constant ρ or μ).
+pub fn constant_field(mesh: &Mesh, value: f64) -> DgField {
+    let mut f = DgField::zeros(mesh.num_cells(), 0, 1);
+    f.values.iter_mut().for_each(|v| *v = value);
+    f
+}

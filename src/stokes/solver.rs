@@ -1,0 +1,364 @@
+//! [`StokesSolver`]: built once per mesh, spaces and boundary conditions (trace spaces, the
+//! fixed [`ScatterPlan`] of the condensed system, its symbolic `LDLᵀ` analysis), then
+//! [`StokesSolver::solve`] once per time step: parallel element blocks and condensation, serial
+//! scatter, numeric `LDLᵀ` with signs (+1 velocity, −1 pressure; algorithm.md §8.4), triangular
+//! solves with iterative refinement, back substitution, and the zero-mean pressure shift (§8.5).
+
+use super::assemble::{back_substitute_cells, condense_cells, scatter, CellBuffers};
+use super::bc::{BoundaryConditions, BoundaryData};
+use super::element::{CoefficientDegrees, ElementTables};
+use super::spaces::StokesSpaces;
+use super::{StokesError, StokesInputs, StokesParameters};
+use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
+use crate::linalg::{Factorization, ScatterPlan, SymmetricSolver};
+use crate::mesh::Mesh;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Timings and accuracy of one solve.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StokesStatistics {
+    /// Element blocks, condensation and scatter (s).
+    pub assembly_seconds: f64,
+    /// Numeric `LDLᵀ` factorisation (s).
+    pub factorisation_seconds: f64,
+    /// Triangular solves, refinement and residual (s).
+    pub solve_seconds: f64,
+    /// Back substitution and pressure shift (s).
+    pub back_substitution_seconds: f64,
+    /// Symbolic analysis (s), done once in [`StokesSolver::new`] and reused by every solve.
+    pub symbolic_seconds: f64,
+    /// Relative residual `‖b − A x‖₂ / ‖b‖₂` of the condensed system after refinement.
+    pub relative_residual: f64,
+    /// Size of the condensed system.
+    pub unknowns: usize,
+    /// Stored entries of the condensed matrix (both triangles).
+    pub nonzeros: usize,
+    /// Stored entries of the factor.
+    pub factor_nonzeros: usize,
+    /// Numeric factorisations done so far with the one symbolic analysis (this one included).
+    pub factorisations: usize,
+    /// Pinned facet-pressure dof (condensed index), if any.
+    pub pinned_pressure: Option<usize>,
+    /// Constant subtracted from `p_h` and `p̄_h` (zero-mean output; 0 if not pinned).
+    pub pressure_shift: f64,
+}
+
+/// Result of one Stokes solve (algorithm.md §8).
+#[derive(Clone, Debug)]
+pub struct StokesSolution {
+    /// Cell velocity `u_h ∈ [DG P_k]²`, pointwise divergence-free and normal-continuous.
+    pub velocity: DgField,
+    /// Cell pressure `p_h ∈ DG P_{k−1}` (zero mean when the gauge was pinned).
+    pub pressure: DgField,
+    /// Facet velocity `ū_h`: value `2 d + comp` for trace dof `d` of
+    /// [`StokesSolution::facet_velocity_space`]; see [`super::spaces::facet_velocity_at`].
+    pub facet_velocity: Vec<f64>,
+    /// The (scalar) facet-velocity trace space of `facet_velocity`.
+    pub facet_velocity_space: Arc<TraceSpace>,
+    /// Facet pressure `p̄_h ∈ DGT P_k` (shifted like `p_h`).
+    pub facet_pressure: Vec<f64>,
+    /// Timings and accuracy.
+    pub statistics: StokesStatistics,
+}
+
+/// A reusable HDG Stokes solver for one mesh, spaces and boundary conditions.
+pub struct StokesSolver {
+    params: StokesParameters,
+    spaces: StokesSpaces,
+    boundary: BoundaryData,
+    plan: ScatterPlan,
+    linear: SymmetricSolver,
+    tables: Option<ElementTables>,
+    pressure_tables: CellTables,
+    mesh_summary: String,
+    buffers: CellBuffers,
+    values: Vec<f64>,
+    rhs: Vec<f64>,
+    work: Vec<f64>,
+    factorisations: usize,
+    symbolic_seconds: f64,
+}
+
+fn mesh_summary(mesh: &Mesh) -> String {
+    format!(
+        "{} cells, {} facets, {} vertices, periodic {:?}",
+        mesh.num_cells(),
+        mesh.facets.len(),
+        mesh.vertices.len(),
+        mesh.periodic
+    )
+}
+
+fn check_field(
+    field: &DgField,
+    name: &'static str,
+    components: usize,
+    num_cells: usize,
+) -> Result<(), StokesError> {
+    let ok = field.components == components
+        && field.degree <= 3
+        && field.nodes_per_cell == dim_pk(field.degree)
+        && field.values.len() == num_cells * field.nodes_per_cell * components;
+    if !ok {
+        return Err(StokesError::FieldShape {
+            field: name,
+            expected: format!("DG P_d (d ≤ 3), {components} component(s), {num_cells} cells"),
+            found: format!(
+                "DG P_{}, {} component(s), {} values",
+                field.degree,
+                field.components,
+                field.values.len()
+            ),
+        });
+    }
+    if let Some(cell) = field.first_non_finite_cell() {
+        return Err(StokesError::NonFinite { cell, what: name });
+    }
+    Ok(())
+}
+
+impl StokesSolver {
+    /// Builds spaces, boundary data, the condensed pattern and its symbolic factorisation.
+    ///
+    /// # Errors
+    /// Unsupported degree, invalid parameters, boundary conditions that do not fit the mesh,
+    /// or a failed symbolic analysis.
+    pub fn new(
+        mesh: &Mesh,
+        params: StokesParameters,
+        bcs: &BoundaryConditions,
+    ) -> Result<Self, StokesError> {
+        if !(params.penalty > 0.0 && params.penalty.is_finite()) {
+            return Err(StokesError::InvalidParameter {
+                name: "penalty",
+                value: params.penalty,
+                expected: "a finite α > 0",
+            });
+        }
+        if !(params.free_slip_penalty >= 0.0 && params.free_slip_penalty.is_finite()) {
+            return Err(StokesError::InvalidParameter {
+                name: "free_slip_penalty",
+                value: params.free_slip_penalty,
+                expected: "a finite P_fs ≥ 0",
+            });
+        }
+        let spaces = StokesSpaces::new(mesh, params.degree, params.facet_velocity)?;
+        let boundary = BoundaryData::new(mesh, &spaces, bcs)?;
+        let plan = ScatterPlan::build(
+            spaces.num_condensed_dofs(),
+            spaces.condensed_local_dim(),
+            &spaces.condensed_cell_dofs(mesh),
+        );
+        let mut signs = spaces.pivot_signs();
+        if let Some(p) = boundary.pinned_pressure {
+            // the pinned row is decoupled with diagonal `constraints.diagonal` (= +1)
+            signs[p] = 1;
+        }
+        debug_assert_eq!(boundary.constraints.diagonal, 1.0);
+        let start = Instant::now();
+        let linear = SymmetricSolver::analyse(&plan, Factorization::Ldlt { signs })
+            .map_err(StokesError::Factorization)?;
+        let symbolic_seconds = start.elapsed().as_secs_f64();
+        let n = plan.num_dofs();
+        let pressure_tables = CellTables::new(&spaces.pressure_basis, params.degree - 1);
+        Ok(StokesSolver {
+            values: plan.zero_values(),
+            rhs: vec![0.0; n],
+            work: vec![0.0; 2 * n],
+            params,
+            spaces,
+            boundary,
+            plan,
+            linear,
+            tables: None,
+            pressure_tables,
+            mesh_summary: mesh_summary(mesh),
+            buffers: CellBuffers::default(),
+            factorisations: 0,
+            symbolic_seconds,
+        })
+    }
+
+    /// The function spaces.
+    pub fn spaces(&self) -> &StokesSpaces {
+        &self.spaces
+    }
+    /// The parameters.
+    pub fn parameters(&self) -> &StokesParameters {
+        &self.params
+    }
+    /// The resolved boundary data.
+    pub fn boundary(&self) -> &BoundaryData {
+        &self.boundary
+    }
+    /// Size of the condensed system.
+    pub fn num_unknowns(&self) -> usize {
+        self.plan.num_dofs()
+    }
+    /// Re-evaluates the prescribed velocity `g` on `Velocity` sides (time-dependent data).
+    pub fn set_boundary_velocity(&mut self, g: &dyn Fn([f64; 2]) -> [f64; 2]) {
+        self.boundary.set_velocity(&self.spaces, g);
+    }
+
+    /// One Stokes solve (algorithm.md §8.1–§8.5) with the given coefficients and forcing.
+    ///
+    /// # Errors
+    /// Mesh or field mismatches, non-finite data, a singular local block (with its cell), a
+    /// failed factorisation, or a condensed residual above `residual_tolerance`.
+    pub fn solve(
+        &mut self,
+        mesh: &Mesh,
+        inputs: &StokesInputs,
+    ) -> Result<StokesSolution, StokesError> {
+        let summary = mesh_summary(mesh);
+        if summary != self.mesh_summary {
+            return Err(StokesError::MeshMismatch {
+                expected: self.mesh_summary.clone(),
+                found: summary,
+            });
+        }
+        let nc = mesh.num_cells();
+        check_field(inputs.density, "density", 1, nc)?;
+        check_field(inputs.viscosity, "viscosity", 1, nc)?;
+        if let Some(ts) = inputs.time_step {
+            if !(ts.dt > 0.0 && ts.dt.is_finite()) {
+                return Err(StokesError::InvalidParameter {
+                    name: "dt",
+                    value: ts.dt,
+                    expected: "a finite Δt > 0",
+                });
+            }
+            check_field(ts.previous_velocity, "previous_velocity", 2, nc)?;
+        }
+        let degrees = CoefficientDegrees {
+            density: inputs.density.degree,
+            viscosity: inputs.viscosity.degree,
+            previous_velocity: inputs.time_step.map(|t| t.previous_velocity.degree),
+            force: inputs.force.is_some(),
+        };
+        let k = self.spaces.degree;
+        if self.tables.as_ref().map(|t| t.coefficients) != Some(degrees) {
+            self.tables = Some(ElementTables::new(
+                k,
+                degrees,
+                self.params.force_quadrature_degree,
+            ));
+        }
+        let tables = self.tables.as_ref().expect("tables built above");
+
+        // assembly: parallel blocks + condensation, serial scatter
+        let start = Instant::now();
+        condense_cells(
+            mesh,
+            &self.spaces,
+            tables,
+            &self.boundary,
+            &self.params,
+            inputs,
+            &mut self.buffers,
+        )?;
+        scatter(
+            &self.plan,
+            &self.buffers,
+            &self.boundary,
+            &mut self.values,
+            &mut self.rhs,
+        );
+        let assembly_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        self.linear
+            .factor(&self.values)
+            .map_err(StokesError::Factorization)?;
+        self.factorisations += 1;
+        let factorisation_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let n = self.plan.num_dofs();
+        let mut x = self.rhs.clone();
+        self.linear.solve_in_place(&mut x, 1);
+        let (r, ax) = self.work.split_at_mut(n);
+        let residual = |x: &[f64], r: &mut [f64], ax: &mut [f64]| {
+            self.plan.matvec(&self.values, x, ax);
+            for i in 0..n {
+                r[i] = self.rhs[i] - ax[i];
+            }
+            r.iter().map(|v| v * v).sum::<f64>().sqrt()
+        };
+        for _ in 0..self.params.refinement_steps {
+            residual(&x, r, ax);
+            self.linear.solve_in_place(r, 1);
+            x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
+        }
+        let norm_b = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let norm_r = residual(&x, r, ax);
+        let relative_residual = if norm_b > 0.0 {
+            norm_r / norm_b
+        } else {
+            norm_r
+        };
+        let solve_seconds = start.elapsed().as_secs_f64();
+        if !(relative_residual <= self.params.residual_tolerance) {
+            return Err(StokesError::Inaccurate {
+                residual: relative_residual,
+                tolerance: self.params.residual_tolerance,
+            });
+        }
+
+        let start = Instant::now();
+        let (mut velocity, mut pressure) = self.spaces.zero_fields(mesh);
+        back_substitute_cells(
+            &self.plan,
+            &self.spaces,
+            &self.buffers,
+            &x,
+            &mut velocity,
+            &mut pressure,
+        );
+        let nub = self.spaces.num_facet_velocity_dofs();
+        let mut facet_pressure = x[nub..].to_vec();
+        let mut pressure_shift = 0.0;
+        if self.boundary.pinned_pressure.is_some() {
+            pressure_shift = pressure.integral(mesh, &self.pressure_tables)[0] / mesh.area();
+            pressure
+                .values
+                .iter_mut()
+                .for_each(|v| *v -= pressure_shift);
+            facet_pressure.iter_mut().for_each(|v| *v -= pressure_shift);
+        }
+        x.truncate(nub);
+        if let Some(cell) = velocity
+            .first_non_finite_cell()
+            .or(pressure.first_non_finite_cell())
+        {
+            return Err(StokesError::NonFinite {
+                cell,
+                what: "solution",
+            });
+        }
+        let back_substitution_seconds = start.elapsed().as_secs_f64();
+
+        Ok(StokesSolution {
+            velocity,
+            pressure,
+            facet_velocity: x,
+            facet_velocity_space: self.spaces.facet_velocity.clone(),
+            facet_pressure,
+            statistics: StokesStatistics {
+                assembly_seconds,
+                factorisation_seconds,
+                solve_seconds,
+                back_substitution_seconds,
+                symbolic_seconds: self.symbolic_seconds,
+                relative_residual,
+                unknowns: n,
+                nonzeros: self.plan.nnz(),
+                factor_nonzeros: self.linear.factor_nnz(),
+                factorisations: self.factorisations,
+                pinned_pressure: self.boundary.pinned_pressure,
+                pressure_shift,
+            },
+        })
+    }
+}

@@ -1,0 +1,188 @@
+//! The four Stokes spaces of algorithm.md §3 and the numbering of the condensed system.
+//!
+//! * cell velocity `V_h = [DG P_k]²`, local index `2 i + comp` (node `i`, as in [`DgField`]);
+//! * cell pressure `Q_h = DG P_{k−1}`;
+//! * facet velocity `V̄_h = [CG P_k on the skeleton]²` or `[DGT P_k]²`: the scalar
+//!   [`TraceSpace`] with two interleaved components, global condensed dof `2 d + comp`;
+//! * facet pressure `Q̄_h = DGT P_k`, global condensed dof `2 N_ū + d`.
+//!
+//! The facet unknowns of one cell (the columns of `G_S,K`, §8.3) are ordered
+//! `[ū (2 a + comp for a in velocity_trace.cell_dofs(c)), p̄ (b in pressure_trace.cell_dofs(c))]`.
+
+use super::StokesError;
+use crate::fem::{dim_pk, DgField, LagrangeTriangle, TraceKind, TraceSpace};
+use crate::mesh::Mesh;
+use std::sync::Arc;
+
+/// Spaces and dof maps of the HDG Stokes discretisation (algorithm.md §3).
+#[derive(Clone, Debug)]
+pub struct StokesSpaces {
+    /// Velocity degree `k`.
+    pub degree: usize,
+    /// Cell velocity basis `P_k` (per component).
+    pub velocity_basis: LagrangeTriangle,
+    /// Cell pressure basis `P_{k−1}`.
+    pub pressure_basis: LagrangeTriangle,
+    /// Scalar facet-velocity trace space (two interleaved components); shared with callers
+    /// that evaluate `ū_h·n` as an advective flux.
+    pub facet_velocity: Arc<TraceSpace>,
+    /// Facet pressure space `DGT P_k`.
+    pub facet_pressure: TraceSpace,
+}
+
+impl StokesSpaces {
+    /// The spaces of degree `k` on `mesh` with the given facet-velocity kind.
+    ///
+    /// # Errors
+    /// [`StokesError::UnsupportedDegree`] unless `1 ≤ k ≤ 3`.
+    pub fn new(mesh: &Mesh, k: usize, facet_velocity: TraceKind) -> Result<Self, StokesError> {
+        if !(1..=3).contains(&k) {
+            return Err(StokesError::UnsupportedDegree(k));
+        }
+        let trace = match facet_velocity {
+            TraceKind::Continuous => TraceSpace::continuous(mesh, k),
+            TraceKind::Discontinuous => TraceSpace::discontinuous(mesh, k),
+        };
+        Ok(StokesSpaces {
+            degree: k,
+            velocity_basis: LagrangeTriangle::new(k),
+            pressure_basis: LagrangeTriangle::new(k - 1),
+            facet_velocity: Arc::new(trace),
+            facet_pressure: TraceSpace::discontinuous(mesh, k),
+        })
+    }
+
+    /// Local velocity unknowns per cell, `2 dim P_k`.
+    #[inline]
+    pub fn cell_velocity_dim(&self) -> usize {
+        2 * dim_pk(self.degree)
+    }
+    /// Local pressure unknowns per cell, `dim P_{k−1}`.
+    #[inline]
+    pub fn cell_pressure_dim(&self) -> usize {
+        dim_pk(self.degree - 1)
+    }
+    /// Local unknowns `X_K = (u_K, p_K)` per cell.
+    #[inline]
+    pub fn local_dim(&self) -> usize {
+        self.cell_velocity_dim() + self.cell_pressure_dim()
+    }
+    /// Facet-velocity unknowns touching one cell, `2 × velocity-trace dofs per cell`.
+    #[inline]
+    pub fn cell_facet_velocity_dim(&self) -> usize {
+        2 * self.facet_velocity.dofs_per_cell
+    }
+    /// Facet unknowns `X̄_K = (ū_K, p̄_K)` touching one cell (the condensed local dimension).
+    #[inline]
+    pub fn condensed_local_dim(&self) -> usize {
+        self.cell_facet_velocity_dim() + self.facet_pressure.dofs_per_cell
+    }
+    /// Global facet-velocity unknowns `2 N_ū`.
+    #[inline]
+    pub fn num_facet_velocity_dofs(&self) -> usize {
+        2 * self.facet_velocity.num_dofs
+    }
+    /// Global facet-pressure unknowns `N_p̄`.
+    #[inline]
+    pub fn num_facet_pressure_dofs(&self) -> usize {
+        self.facet_pressure.num_dofs
+    }
+    /// Size of the condensed system, `2 N_ū + N_p̄`.
+    #[inline]
+    pub fn num_condensed_dofs(&self) -> usize {
+        self.num_facet_velocity_dofs() + self.num_facet_pressure_dofs()
+    }
+    /// Condensed index of component `comp` of facet-velocity dof `d`.
+    #[inline]
+    pub fn velocity_dof(&self, d: usize, comp: usize) -> usize {
+        2 * d + comp
+    }
+    /// Condensed index of facet-pressure dof `d`.
+    #[inline]
+    pub fn pressure_dof(&self, d: usize) -> usize {
+        self.num_facet_velocity_dofs() + d
+    }
+
+    /// Condensed global dofs of every cell, `num_cells × condensed_local_dim`, in the local
+    /// order of the module docs (input of the [`crate::linalg::ScatterPlan`]).
+    pub fn condensed_cell_dofs(&self, mesh: &Mesh) -> Vec<u32> {
+        let nf = self.condensed_local_dim();
+        let mut dofs = Vec::with_capacity(mesh.num_cells() * nf);
+        for c in 0..mesh.num_cells() {
+            for &d in self.facet_velocity.cell_dofs(c) {
+                dofs.push(self.velocity_dof(d as usize, 0) as u32);
+                dofs.push(self.velocity_dof(d as usize, 1) as u32);
+            }
+            for &d in self.facet_pressure.cell_dofs(c) {
+                dofs.push(self.pressure_dof(d as usize) as u32);
+            }
+        }
+        dofs
+    }
+
+    /// Expected `LDLᵀ` pivot signs of the condensed system: +1 velocity, −1 pressure (§8.4).
+    pub fn pivot_signs(&self) -> Vec<i8> {
+        let mut s = vec![1i8; self.num_condensed_dofs()];
+        s[self.num_facet_velocity_dofs()..]
+            .iter_mut()
+            .for_each(|v| *v = -1);
+        s
+    }
+
+    /// Zero cell velocity (`[DG P_k]²`) and cell pressure (`DG P_{k−1}`) fields.
+    pub fn zero_fields(&self, mesh: &Mesh) -> (DgField, DgField) {
+        (
+            DgField::zeros(mesh.num_cells(), self.degree, 2),
+            DgField::zeros(mesh.num_cells(), self.degree - 1, 1),
+        )
+    }
+}
+
+/// Value of the facet velocity `ū_h` on local facet `j` of cell `c` at a point whose facet basis
+/// values (canonical order `A → B`, e.g. `FacetTables::facet_phi(q)`) are `facet_phi`.
+///
+/// `values` are the facet-velocity values, `2 d + comp` for trace dof `d` (see
+/// [`super::StokesSolution::facet_velocity`]). Dot with the outward normal for the flux `ū_h·n`.
+#[inline]
+pub fn facet_velocity_at(
+    space: &TraceSpace,
+    values: &[f64],
+    c: usize,
+    j: usize,
+    facet_phi: &[f64],
+) -> [f64; 2] {
+    let dofs = space.cell_dofs(c);
+    let mut u = [0.0; 2];
+    for (r, phi) in facet_phi.iter().enumerate().take(space.nodes_per_facet()) {
+        let d = dofs[space.facet_node(c, j, r)] as usize;
+        u[0] += phi * values[2 * d];
+        u[1] += phi * values[2 * d + 1];
+    }
+    u
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::{rectangle, Diagonal};
+
+    #[test]
+    fn dimensions_k1_continuous() {
+        let mesh = rectangle(
+            [[0.0, 0.0], [1.0, 1.0]],
+            [2, 2],
+            Diagonal::Right,
+            [false; 2],
+        )
+        .unwrap();
+        let s = StokesSpaces::new(&mesh, 1, TraceKind::Continuous).unwrap();
+        // §8.3: k = 1, CG[facet]: 7 local unknowns, 6 + 6 facet unknowns per cell
+        assert_eq!(s.local_dim(), 7);
+        assert_eq!(s.condensed_local_dim(), 12);
+        assert_eq!(s.num_facet_velocity_dofs(), 2 * 9);
+        assert_eq!(s.num_facet_pressure_dofs(), 2 * 16);
+        let d = StokesSpaces::new(&mesh, 1, TraceKind::Discontinuous).unwrap();
+        assert_eq!(d.condensed_local_dim(), 18);
+        assert!(StokesSpaces::new(&mesh, 4, TraceKind::Continuous).is_err());
+    }
+}
