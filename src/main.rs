@@ -50,6 +50,20 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Benchmark: N timed steps after a warm-up step; writes DIR/bench.json.
+    Bench {
+        /// Two-phase case file.
+        case: PathBuf,
+        /// Timed steps.
+        #[arg(long, default_value_t = 10)]
+        steps: usize,
+        /// Override a case key.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder for bench.json (default output/<name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Validate a case file and print the resolved configuration.
     Check {
         /// Case file.
@@ -126,6 +140,20 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                     Ok(())
                 }
             }
+        }
+        Command::Bench {
+            case,
+            steps,
+            set,
+            out,
+        } => {
+            let loaded = app::load_case(&case, &set)?;
+            let opts = RunOptions {
+                out,
+                ..Default::default()
+            };
+            app::bench::bench(&loaded.config, steps, &opts.out_dir(&loaded.config))?;
+            Ok(())
         }
         Command::Convergence { case, out, set } => {
             let loaded = app::load_case(&case, &set)?;

@@ -1,0 +1,126 @@
+//! `pmflow bench`: N timed steps after one warm-up step; median seconds per step of every phase
+//! (design.md §5.4), written to `DIR/bench.json` and printed as a table.
+
+use super::config::{CaseConfig, Model};
+use super::two_phase::build_two_phase;
+use super::AppError;
+use crate::flow::PhaseTimes;
+use crate::io;
+use std::path::Path;
+use std::time::Instant;
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.partial_cmp(b).expect("finite timings"));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Runs the benchmark of a two-phase case and writes `dir/bench.json`.
+pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json::Value, AppError> {
+    if config.model != Model::TwoPhase {
+        return Err(AppError::Input(
+            "pmflow bench needs a two-phase case (model = \"two_phase\")".into(),
+        ));
+    }
+    if steps == 0 {
+        return Err(AppError::Input("--steps must be ≥ 1".into()));
+    }
+    io::create_dir_all(dir)?;
+    let t_setup = Instant::now();
+    let mut sim = build_two_phase(config)?;
+    let setup_s = t_setup.elapsed().as_secs_f64();
+    let dt = config.time.dt;
+    let mut warm = PhaseTimes::default();
+    sim.step(dt, &mut warm)?;
+    let mut phases: Vec<PhaseTimes> = Vec::with_capacity(steps);
+    let mut totals = Vec::with_capacity(steps);
+    let mut last = None;
+    for _ in 0..steps {
+        let mut t = PhaseTimes::default();
+        let start = Instant::now();
+        let r = sim.step(dt, &mut t)?;
+        // the per-step CSV row a run would write
+        let t_out = Instant::now();
+        let row = format!(
+            "{},{:.16e},{:.16e},{:.16e}\n",
+            r.step, r.time, r.mass, r.local_mass_residual
+        );
+        std::hint::black_box(row);
+        t.add(crate::flow::Phase::Output, t_out.elapsed().as_secs_f64());
+        totals.push(start.elapsed().as_secs_f64());
+        phases.push(t);
+        last = Some(r);
+    }
+    let med = |f: fn(&PhaseTimes) -> f64| {
+        let mut v: Vec<f64> = phases.iter().map(f).collect();
+        median(&mut v)
+    };
+    let [d, m, s] = sim.unknowns();
+    let json = serde_json::json!({
+        "case": config.name,
+        "steps": steps,
+        "cells": sim.mesh.num_cells(),
+        "particles": sim.particles.len(),
+        "unknowns": {"density": d, "momentum": m, "stokes": s},
+        "phases": {
+            "advect": med(|p| p.advect),
+            "project_density": med(|p| p.project_density),
+            "project_momentum": med(|p| p.project_momentum),
+            "stokes_assemble": med(|p| p.stokes_assemble),
+            "stokes_solve": med(|p| p.stokes_solve),
+            "particle_update": med(|p| p.particle_update),
+            "output": med(|p| p.output),
+        },
+        "step_total": median(&mut totals),
+        "peak_rss_bytes": super::progress::peak_rss_bytes(),
+    });
+    io::json::write_json_atomic(&dir.join("bench.json"), &json)?;
+    println!(
+        "bench {}: {} cells, {} particles, unknowns density {d} momentum {m} stokes {s}",
+        config.name,
+        sim.mesh.num_cells(),
+        sim.particles.len()
+    );
+    println!(
+        "  set-up {setup_s:.3} s, warm-up step {:.3} s",
+        warm.total()
+    );
+    for key in [
+        "advect",
+        "project_density",
+        "project_momentum",
+        "stokes_assemble",
+        "stokes_solve",
+        "particle_update",
+        "output",
+    ] {
+        println!(
+            "  {key:<18} {:>9.4} s/step",
+            json["phases"][key].as_f64().unwrap_or(0.0)
+        );
+    }
+    println!(
+        "  {:<18} {:>9.4} s/step (median of {steps})",
+        "step_total",
+        json["step_total"].as_f64().unwrap_or(0.0)
+    );
+    println!(
+        "  peak RSS {:.0} MiB",
+        super::progress::peak_rss_bytes() as f64 / 1048576.0
+    );
+    if let Some(r) = last {
+        println!(
+            "  last step: mass {:.15e}, eq.(14) {:.1e}, div u {:.1e}, stokes residual {:.1e}",
+            r.mass, r.local_mass_residual, r.div_u_max, r.stokes_residual
+        );
+    }
+    println!("wrote {}", dir.join("bench.json").display());
+    Ok(json)
+}
