@@ -55,6 +55,14 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         std::hint::black_box(row);
         t.add(crate::flow::Phase::Output, t_out.elapsed().as_secs_f64());
         totals.push(start.elapsed().as_secs_f64());
+        if std::env::var("PMFLOW_BENCH_VERBOSE").is_ok() {
+            eprintln!("step {}: solves {:?}", r.step, sim.last_solves());
+            eprintln!(
+                "step {}: projections {:?}",
+                r.step,
+                sim.last_projection_timings()
+            );
+        }
         phases.push(t);
         last = Some(r);
     }

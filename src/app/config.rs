@@ -100,6 +100,9 @@ pub struct CaseConfig {
     /// Wall conditions on the non-periodic sides (model `two_phase`).
     #[serde(default)]
     pub boundaries: BoundariesConfig,
+    /// Global linear solvers (model `two_phase`).
+    #[serde(default)]
+    pub solver: SolverConfig,
     /// Output.
     #[serde(default)]
     pub output: OutputConfig,
@@ -511,6 +514,60 @@ impl Default for BoundariesConfig {
             bottom: Wall::NoSlip,
             top: Wall::NoSlip,
         }
+    }
+}
+
+/// `[solver]`: reuse of the sparse factorisations of the global systems across time steps.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverConfig {
+    /// Reuse the previous factorisation of the projection matrices as preconditioner of a
+    /// Richardson iteration and refactorise only when it does not converge (true), or
+    /// factorise every step (false, default: measured faster, the projection matrices change
+    /// too much from step to step for the stale factor to contract).
+    #[serde(default)]
+    pub reuse_factorisation: bool,
+    /// Relative residual the iteration must reach.
+    #[serde(default = "default_rel_tol")]
+    pub rel_tol: f64,
+    /// Iterations with a stale factor before refactorising.
+    #[serde(default = "default_max_iterations")]
+    pub max_iterations: usize,
+    /// Refactorise at least every this many steps.
+    #[serde(default = "default_max_age")]
+    pub max_age: usize,
+}
+
+fn default_rel_tol() -> f64 {
+    1e-12
+}
+fn default_max_iterations() -> usize {
+    6
+}
+fn default_max_age() -> usize {
+    50
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            reuse_factorisation: false,
+            rel_tol: default_rel_tol(),
+            max_iterations: default_max_iterations(),
+            max_age: default_max_age(),
+        }
+    }
+}
+
+impl SolverConfig {
+    /// The policy, or `None` when every step factorises.
+    pub fn reuse_policy(&self) -> Option<crate::linalg::ReusePolicy> {
+        self.reuse_factorisation
+            .then_some(crate::linalg::ReusePolicy {
+                rel_tol: self.rel_tol,
+                max_iterations: self.max_iterations,
+                max_age: self.max_age,
+            })
     }
 }
 

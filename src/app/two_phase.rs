@@ -162,6 +162,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         tableau: config.particles.advection.tableau(),
         momentum_fallback_l2: tp.momentum_fallback_l2,
         densities: [fluid.rho_light, fluid.rho_heavy],
+        reuse: config.solver.reuse_policy(),
     };
     Ok(TwoPhase::new(
         mesh,
@@ -448,6 +449,7 @@ pub fn run_two_phase(
         }
         if ck_every > 0 && report.step % ck_every == 0 && report.step != steps {
             to_checkpoint(&sim, config, m0, wall).write(&dir)?;
+            sim.refresh_factorisations();
         }
         times.add(crate::flow::Phase::Output, t_out.elapsed().as_secs_f64());
         accumulate(&mut totals, &times);

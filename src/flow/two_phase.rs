@@ -67,6 +67,8 @@ pub struct TwoPhaseParams {
     pub momentum_fallback_l2: bool,
     /// Density of the light and heavy fluids (for the interface level).
     pub densities: [f64; 2],
+    /// Reuse of the global factorisations across steps (`None`: factorise every step).
+    pub reuse: Option<crate::linalg::ReusePolicy>,
 }
 
 /// The mesh state carried between steps (algorithm.md §9.4).
@@ -179,10 +181,12 @@ impl TwoPhase {
     ) -> Result<Self, FlowError> {
         let k = state.rho.degree;
         let err = |source| FlowError::Projection { step: 0, source };
-        let density_projection =
+        let mut density_projection =
             PdeProjection::new(&mesh, k, params.density_projection).map_err(err)?;
-        let momentum_projection =
+        let mut momentum_projection =
             PdeProjection::new(&mesh, k, params.momentum_projection).map_err(err)?;
+        density_projection.set_reuse(params.reuse);
+        momentum_projection.set_reuse(params.reuse);
         let basis = LagrangeTriangle::new(k);
         let tables = CellTables::new(&basis, 3 * k);
         Ok(TwoPhase {
@@ -201,6 +205,29 @@ impl TwoPhase {
             stokes,
             tables,
         })
+    }
+
+    /// Forces fresh factorisations of all global systems at the next step (called after a
+    /// checkpoint so that a resumed run repeats the same arithmetic as an uninterrupted one).
+    pub fn refresh_factorisations(&mut self) {
+        self.density_projection.invalidate_factorisation();
+        self.momentum_projection.invalidate_factorisation();
+    }
+
+    /// What the last global solves did: (density, momentum).
+    pub fn last_solves(&self) -> [crate::linalg::SolveInfo; 2] {
+        [
+            self.density_projection.last_solve(),
+            self.momentum_projection.last_solve(),
+        ]
+    }
+
+    /// Phase timings of the last density and momentum projections.
+    pub fn last_projection_timings(&self) -> [crate::projection::ProjectionTimings; 2] {
+        [
+            self.density_projection.last_timings(),
+            self.momentum_projection.last_timings(),
+        ]
     }
 
     /// Number of unknowns of the three global systems (density, momentum, Stokes).

@@ -6,7 +6,9 @@ pub mod dense;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
-pub use sparse::{Constraints, Factorization, ScatterPlan, SymmetricSolver};
+pub use sparse::{
+    Constraints, Factorization, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
+};
 
 /// Errors of the linear-algebra layer.
 #[derive(Debug, thiserror::Error)]

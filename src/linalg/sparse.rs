@@ -222,14 +222,17 @@ impl ScatterPlan {
         }
     }
 
-    /// `y = A x` for a matrix with this pattern.
+    /// `y = A x` for a matrix with this (symmetric) pattern and symmetric values; row `i` of
+    /// `y` is computed from column `i` (parallel, deterministic).
     pub fn matvec(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
-        y.iter_mut().for_each(|v| *v = 0.0);
-        for col in 0..self.num_dofs {
+        use rayon::prelude::*;
+        y.par_iter_mut().enumerate().for_each(|(col, yc)| {
+            let mut s = 0.0;
             for k in self.col_ptr[col]..self.col_ptr[col + 1] {
-                y[self.row_idx[k]] += values[k] * x[col];
+                s += values[k] * x[self.row_idx[k]];
             }
-        }
+            *yc = s;
+        });
     }
 
     fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
@@ -274,6 +277,34 @@ impl Constraints {
     }
 }
 
+/// When to reuse the numeric factorisation of an earlier matrix with the same pattern as the
+/// preconditioner of a stationary (Richardson) iteration `x += M⁻¹(b − A x)` instead of
+/// refactorising (design.md §4).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ReusePolicy {
+    /// Target relative residual `max_col ‖b − A x‖₂ / ‖b‖₂`.
+    pub rel_tol: f64,
+    /// Iterations with a stale factor before refactorising.
+    pub max_iterations: usize,
+    /// Refactorise at least every `max_age` solves.
+    pub max_age: usize,
+}
+
+/// What [`SymmetricSolver::solve_reusing`] did.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct SolveInfo {
+    /// A numeric factorisation of the current matrix was computed.
+    pub refactored: bool,
+    /// Richardson iterations (0: the plain direct solve sufficed).
+    pub iterations: usize,
+    /// Final relative residual.
+    pub relative_residual: f64,
+    /// Seconds spent in numeric factorisation.
+    pub factor_seconds: f64,
+    /// Seconds spent in triangular solves and residuals.
+    pub solve_seconds: f64,
+}
+
 /// Which numeric factorisation a [`SymmetricSolver`] uses.
 #[derive(Clone, Debug)]
 pub enum Factorization {
@@ -298,6 +329,7 @@ pub struct SymmetricSolver {
     mem: MemBuffer,
     par: Par,
     factored: bool,
+    age: usize,
 }
 
 impl SymmetricSolver {
@@ -339,6 +371,7 @@ impl SymmetricSolver {
             mem,
             par,
             factored: false,
+            age: 0,
         })
     }
 
@@ -389,6 +422,100 @@ impl SymmetricSolver {
         }
         self.factored = true;
         Ok(())
+    }
+
+    /// Forgets the current factorisation: the next [`SymmetricSolver::solve_reusing`] refactors.
+    pub fn invalidate(&mut self) {
+        self.factored = false;
+    }
+
+    /// Solves `A X = B` (`ncols` columns, column after column in `rhs`) for the matrix `values`
+    /// of `plan`, reusing the last factorisation as preconditioner where `policy` allows and
+    /// refactorising when the iteration does not reach `policy.rel_tol` in
+    /// `policy.max_iterations` steps (or the factor is older than `policy.max_age` solves).
+    /// After a refactorisation, one refinement step is always taken.
+    ///
+    /// # Errors
+    /// A failed numeric factorisation.
+    pub fn solve_reusing(
+        &mut self,
+        plan: &ScatterPlan,
+        values: &[f64],
+        rhs: &mut [f64],
+        ncols: usize,
+        policy: &ReusePolicy,
+    ) -> Result<SolveInfo, LinalgError> {
+        use std::time::Instant;
+        let start = Instant::now();
+        let n = plan.num_dofs;
+        let mut info = SolveInfo::default();
+        let b = rhs.to_vec();
+        let mut r = vec![0.0; n * ncols];
+        let bnorm: Vec<f64> = (0..ncols)
+            .map(|c| {
+                b[c * n..(c + 1) * n]
+                    .iter()
+                    .map(|v| v * v)
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        // relative residual of the current rhs (= x), leaving b − A x in r
+        let residual = |x: &[f64], r: &mut [f64]| -> f64 {
+            let mut worst: f64 = 0.0;
+            for c in 0..ncols {
+                let rc = &mut r[c * n..(c + 1) * n];
+                plan.matvec(values, &x[c * n..(c + 1) * n], rc);
+                rc.iter_mut()
+                    .zip(&b[c * n..(c + 1) * n])
+                    .for_each(|(v, bb)| *v = bb - *v);
+                let rn = rc.iter().map(|v| v * v).sum::<f64>().sqrt();
+                worst = worst.max(if bnorm[c] > 0.0 { rn / bnorm[c] } else { rn });
+            }
+            worst
+        };
+        if self.factored && self.age < policy.max_age {
+            // stationary iteration with the stale factor; give up at the first step that does
+            // not at least halve the residual
+            self.solve_in_place(rhs, ncols);
+            let mut res = residual(rhs, &mut r);
+            let mut ok = res <= policy.rel_tol;
+            while !ok && info.iterations < policy.max_iterations {
+                self.solve_in_place(&mut r, ncols);
+                rhs.iter_mut().zip(&r).for_each(|(x, d)| *x += d);
+                info.iterations += 1;
+                let new = residual(rhs, &mut r);
+                if !(new <= 0.5 * res) {
+                    res = new;
+                    break;
+                }
+                res = new;
+                ok = res <= policy.rel_tol;
+            }
+            info.relative_residual = res;
+            if ok {
+                self.age += 1;
+                info.solve_seconds = start.elapsed().as_secs_f64();
+                return Ok(info);
+            }
+            rhs.copy_from_slice(&b);
+        }
+        // fresh factorisation, direct solve and one refinement step
+        let tf = Instant::now();
+        self.factor(values)?;
+        info.factor_seconds = tf.elapsed().as_secs_f64();
+        info.refactored = true;
+        self.age = 1;
+        self.solve_in_place(rhs, ncols);
+        let res = residual(rhs, &mut r);
+        if res > 0.0 {
+            self.solve_in_place(&mut r, ncols);
+            rhs.iter_mut().zip(&r).for_each(|(x, d)| *x += d);
+            info.iterations += 1;
+        }
+        info.relative_residual = residual(rhs, &mut r);
+        info.solve_seconds = start.elapsed().as_secs_f64() - info.factor_seconds;
+        Ok(info)
     }
 
     /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column in

@@ -21,7 +21,9 @@ use crate::fem::{
     dim_pk, CellTables, DgField, FacetTables, LagrangeInterval, LagrangeTriangle, TraceSpace,
     MAX_BASIS,
 };
-use crate::linalg::{Constraints, Factorization, SaddleFactor, ScatterPlan, SymmetricSolver};
+use crate::linalg::{
+    Constraints, Factorization, ReusePolicy, SaddleFactor, ScatterPlan, SolveInfo, SymmetricSolver,
+};
 use crate::mesh::Mesh;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -126,6 +128,8 @@ pub struct PdeProjection {
     back_y: Vec<f64>,
     back_z: Vec<f64>,
     last_timings: ProjectionTimings,
+    reuse: Option<ReusePolicy>,
+    last_solve: SolveInfo,
 }
 
 /// Per-thread scratch of the cell kernel.
@@ -164,6 +168,8 @@ impl PdeProjection {
             back_y: vec![0.0; nc * (n + 1) * nfd],
             back_z: Vec::new(),
             last_timings: ProjectionTimings::default(),
+            reuse: None,
+            last_solve: SolveInfo::default(),
             basis,
             trace,
             cell_tables,
@@ -176,6 +182,24 @@ impl PdeProjection {
     /// Polynomial degree `k`.
     pub fn degree(&self) -> usize {
         self.basis.degree
+    }
+
+    /// Reuse earlier factorisations of the condensed matrix as preconditioner (`Some`), or
+    /// factorise every call (`None`, the default). Conservation (eq. 14) is unaffected either
+    /// way (algorithm.md §5.6); `policy.rel_tol` sets the accuracy of the facet solve.
+    pub fn set_reuse(&mut self, policy: Option<ReusePolicy>) {
+        self.reuse = policy;
+    }
+
+    /// Forces a fresh factorisation at the next call (e.g. after a checkpoint, so a resumed
+    /// run repeats the same arithmetic).
+    pub fn invalidate_factorisation(&mut self) {
+        self.solver.invalidate();
+    }
+
+    /// What the global solve of the last call did.
+    pub fn last_solve(&self) -> SolveInfo {
+        self.last_solve
     }
 
     /// Phase timings of the last [`PdeProjection::project`] call.
@@ -434,15 +458,31 @@ impl PdeProjection {
             }
         }
         let t_assemble = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        self.solver
-            .factor(&values)
-            .map_err(|e| ProjectionError::Solver(e.to_string()))?;
-        let t_factor = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        self.solver.solve_in_place(&mut rhs, dim);
+        let (t_factor, t_solve) = match self.reuse {
+            None => {
+                let t1 = Instant::now();
+                self.solver
+                    .factor(&values)
+                    .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+                let t_factor = t1.elapsed().as_secs_f64();
+                let t2 = Instant::now();
+                self.solver.solve_in_place(&mut rhs, dim);
+                self.last_solve = SolveInfo {
+                    refactored: true,
+                    ..Default::default()
+                };
+                (t_factor, t2.elapsed().as_secs_f64())
+            }
+            Some(policy) => {
+                let info = self
+                    .solver
+                    .solve_reusing(&self.plan, &values, &mut rhs, dim, &policy)
+                    .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+                self.last_solve = info;
+                (info.factor_seconds, info.solve_seconds)
+            }
+        };
         let facet_values = rhs;
-        let t_solve = t2.elapsed().as_secs_f64();
         let t3 = Instant::now();
         // back-substitution: [ψ; λ] = z − Y ψ̄_K
         let mut field = DgField::zeros(nc, k, dim);
