@@ -49,8 +49,17 @@ fn main() {
         solver.num_unknowns()
     );
     println!(
-        "{:>5} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}",
-        "solve", "assembly", "factor", "solve", "A+F+S", "backsub", "residual", "factors"
+        "{:>5} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>7}",
+        "solve",
+        "assembly",
+        "(condense",
+        "scatter)",
+        "factor",
+        "solve",
+        "A+F+S",
+        "backsub",
+        "residual",
+        "factors"
     );
     for i in 0..solves {
         let phase = 0.3 * i as f64;
@@ -77,9 +86,11 @@ fn main() {
             .expect("solve");
         let st = &s.statistics;
         println!(
-            "{:>5} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.1e} {:>10}",
+            "{:>5} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.4} {:>10.1e} {:>7}",
             i + 1,
             st.assembly_seconds,
+            st.condensation_seconds,
+            st.scatter_seconds,
             st.factorisation_seconds,
             st.solve_seconds,
             st.assembly_seconds + st.factorisation_seconds + st.solve_seconds,

@@ -522,3 +522,43 @@ fn errors_are_typed() {
     // still usable after errors
     assert!(steady(&one, &one, &mut solver, &mesh).is_ok());
 }
+
+/// `cases/stokes_mms.toml` parses and its study (n = 4…32, k = 1, 2, 3) gives the asserted
+/// rates through the same `convergence::run` the CLI calls, for both problem kinds.
+#[test]
+fn case_file_convergence_study() {
+    use pmflow::stokes::convergence::{format_table, run, ConvergenceConfig, ConvergenceRow};
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/cases/stokes_mms.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut config: ConvergenceConfig = toml::from_str(&text).unwrap();
+    for kind in [ProblemKind::Steady, ProblemKind::Variable] {
+        config.problem.kind = kind;
+        let rows = run(&config).unwrap();
+        println!("{kind:?}\n{}", format_table(&rows));
+        assert_eq!(rows.len(), 3 * 4);
+        assert_eq!(
+            ConvergenceRow::COLUMNS.join(","),
+            "k,cells,u_l2_error,u_rate,p_l2_error,p_rate,div_u_l2,normal_jump_max,wall_s"
+        );
+        for row in &rows {
+            assert_eq!(row.to_csv_line().split(',').count(), 9);
+            assert!(row.div_u_l2 <= ROUND_OFF && row.normal_jump_max <= ROUND_OFF);
+        }
+        for k in 1..=3 {
+            let last = rows.iter().rfind(|r| r.k == k).unwrap();
+            assert_eq!(last.cells, 2 * 32 * 32);
+            assert!(
+                last.u_rate.unwrap() >= k as f64 + 0.85,
+                "{kind:?} k {k}: {:?}",
+                last.u_rate
+            );
+            assert!(
+                last.p_rate.unwrap() >= k as f64 - 0.15,
+                "{kind:?} k {k}: {:?}",
+                last.p_rate
+            );
+        }
+    }
+    config.mesh.domain = [[0.0, 0.0], [2.0, 1.0]];
+    assert!(matches!(run(&config), Err(StokesError::Config(_))));
+}

@@ -27,6 +27,19 @@ pub struct CellBuffers {
     pub back: Vec<f64>,
 }
 
+impl CellBuffers {
+    /// Buffers sized (and written) for every cell of `mesh`.
+    pub fn sized(mesh: &Mesh, spaces: &StokesSpaces) -> Self {
+        let template = StokesBlocks::new(spaces);
+        let (nf, nc) = (template.nf, mesh.num_cells());
+        let mut b = CellBuffers::default();
+        b.condensed.resize(nc * nf * nf, 0.0);
+        b.condensed_rhs.resize(nc * nf, 0.0);
+        b.back.resize(nc * back_substitution_len(&template), 0.0);
+        b
+    }
+}
+
 struct Scratch {
     blocks: StokesBlocks,
     condensation: CondensationScratch,

@@ -359,7 +359,7 @@ pub fn run(config: &ConvergenceConfig) -> Result<Vec<ConvergenceRow>, StokesErro
         )));
     }
     let sizes = config.mesh.cells.sizes();
-    if sizes.is_empty() || sizes.iter().any(|&n| n == 0) || sizes.windows(2).any(|w| w[1] <= w[0]) {
+    if sizes.is_empty() || sizes.contains(&0) || sizes.windows(2).any(|w| w[1] <= w[0]) {
         return Err(StokesError::Config(format!(
             "mesh.cells must be a non-empty increasing list of positive sizes, got {sizes:?}"
         )));
@@ -370,7 +370,9 @@ pub fn run(config: &ConvergenceConfig) -> Result<Vec<ConvergenceRow>, StokesErro
             "discretisation.k must be in 1..=3, got {ks:?}"
         )));
     }
-    if config.problem.kind == ProblemKind::Variable && !(config.problem.dt > 0.0) {
+    if config.problem.kind == ProblemKind::Variable
+        && (config.problem.dt.is_nan() || config.problem.dt <= 0.0)
+    {
         return Err(StokesError::Config(format!(
             "problem.dt must be positive, got {}",
             config.problem.dt

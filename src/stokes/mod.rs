@@ -39,6 +39,10 @@
 //! solutions of §13.5 and a variable-coefficient one), [`convergence`] (the
 //! `pmflow convergence` study).
 
+#![warn(missing_docs)]
+// Index loops over basis functions and components mirror the formulas of §8.3 term by term.
+#![allow(clippy::needless_range_loop)]
+
 pub mod assemble;
 pub mod bc;
 pub mod condense;
@@ -72,8 +76,11 @@ pub struct StokesParameters {
     /// Degree of exactness of the cell rule used for the extra body force `f` (a closure, not a
     /// polynomial); the rule actually used is the largest of this and the degrees of §12.
     pub force_quadrature_degree: usize,
-    /// Steps of iterative refinement `x += A⁻¹(b − A x)` after the direct solve.
+    /// Largest number of iterative-refinement steps `x += A⁻¹(b − A x)` after the direct solve.
     pub refinement_steps: usize,
+    /// Refinement is done only while the relative residual exceeds this value (the `LDLᵀ` of
+    /// the quasi-definite condensed system usually lands at ~1e-14 without it).
+    pub refinement_threshold: f64,
     /// Largest accepted relative residual `‖b − A x‖/‖b‖` of the condensed system; a larger one
     /// is reported as [`StokesError::Inaccurate`] (a broken-down `LDLᵀ` shows up here).
     pub residual_tolerance: f64,
@@ -81,7 +88,8 @@ pub struct StokesParameters {
 
 impl StokesParameters {
     /// Reference parameters for degree `k`: `α = 6k²`, CG[facet] velocity, `P_fs = 1e12`,
-    /// force rule of degree `2k + 2`, one refinement step, residual tolerance `1e-10`.
+    /// force rule of degree `2k + 2`, at most one refinement step (when the relative residual
+    /// exceeds `1e-12`), residual tolerance `1e-10`.
     pub fn new(k: usize) -> Self {
         StokesParameters {
             degree: k,
@@ -90,6 +98,7 @@ impl StokesParameters {
             free_slip_penalty: 1e12,
             force_quadrature_degree: 2 * k + 2,
             refinement_steps: 1,
+            refinement_threshold: 1e-12,
             residual_tolerance: 1e-10,
         }
     }

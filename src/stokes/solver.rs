@@ -18,8 +18,12 @@ use std::time::Instant;
 /// Timings and accuracy of one solve.
 #[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct StokesStatistics {
-    /// Element blocks, condensation and scatter (s).
+    /// Element blocks, condensation and scatter (s): `condensation_seconds + scatter_seconds`.
     pub assembly_seconds: f64,
+    /// Parallel part of the assembly: element blocks and static condensation (s).
+    pub condensation_seconds: f64,
+    /// Serial scatter into the fixed pattern, with symmetric elimination (s).
+    pub scatter_seconds: f64,
     /// Numeric `LDLᵀ` factorisation (s).
     pub factorisation_seconds: f64,
     /// Triangular solves, refinement and residual (s).
@@ -30,6 +34,8 @@ pub struct StokesStatistics {
     pub symbolic_seconds: f64,
     /// Relative residual `‖b − A x‖₂ / ‖b‖₂` of the condensed system after refinement.
     pub relative_residual: f64,
+    /// Iterative-refinement steps actually taken.
+    pub refinement_steps: usize,
     /// Size of the condensed system.
     pub unknowns: usize,
     /// Stored entries of the condensed matrix (both triangles).
@@ -162,6 +168,8 @@ impl StokesSolver {
         let symbolic_seconds = start.elapsed().as_secs_f64();
         let n = plan.num_dofs();
         let pressure_tables = CellTables::new(&spaces.pressure_basis, params.degree - 1);
+        // size (and touch) the per-cell buffers once, so the first solve pays no page faults
+        let buffers = CellBuffers::sized(mesh, &spaces);
         Ok(StokesSolver {
             values: plan.zero_values(),
             rhs: vec![0.0; n],
@@ -174,7 +182,7 @@ impl StokesSolver {
             tables: None,
             pressure_tables,
             mesh_summary: mesh_summary(mesh),
-            buffers: CellBuffers::default(),
+            buffers,
             factorisations: 0,
             symbolic_seconds,
         })
@@ -258,6 +266,8 @@ impl StokesSolver {
             inputs,
             &mut self.buffers,
         )?;
+        let condensation_seconds = start.elapsed().as_secs_f64();
+        let start = Instant::now();
         scatter(
             &self.plan,
             &self.buffers,
@@ -265,7 +275,8 @@ impl StokesSolver {
             &mut self.values,
             &mut self.rhs,
         );
-        let assembly_seconds = start.elapsed().as_secs_f64();
+        let scatter_seconds = start.elapsed().as_secs_f64();
+        let assembly_seconds = condensation_seconds + scatter_seconds;
 
         let start = Instant::now();
         self.linear
@@ -286,20 +297,27 @@ impl StokesSolver {
             }
             r.iter().map(|v| v * v).sum::<f64>().sqrt()
         };
-        for _ in 0..self.params.refinement_steps {
-            residual(&x, r, ax);
+        let norm_b = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let relative = |norm_r: f64| {
+            if norm_b > 0.0 {
+                norm_r / norm_b
+            } else {
+                norm_r
+            }
+        };
+        let mut relative_residual = relative(residual(&x, r, ax));
+        let mut refinement_steps = 0;
+        while refinement_steps < self.params.refinement_steps
+            && (relative_residual.is_nan() || relative_residual > self.params.refinement_threshold)
+        {
+            // r holds b − A x
             self.linear.solve_in_place(r, 1);
             x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
+            relative_residual = relative(residual(&x, r, ax));
+            refinement_steps += 1;
         }
-        let norm_b = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let norm_r = residual(&x, r, ax);
-        let relative_residual = if norm_b > 0.0 {
-            norm_r / norm_b
-        } else {
-            norm_r
-        };
         let solve_seconds = start.elapsed().as_secs_f64();
-        if !(relative_residual <= self.params.residual_tolerance) {
+        if relative_residual.is_nan() || relative_residual > self.params.residual_tolerance {
             return Err(StokesError::Inaccurate {
                 residual: relative_residual,
                 tolerance: self.params.residual_tolerance,
@@ -347,11 +365,14 @@ impl StokesSolver {
             facet_pressure,
             statistics: StokesStatistics {
                 assembly_seconds,
+                condensation_seconds,
+                scatter_seconds,
                 factorisation_seconds,
                 solve_seconds,
                 back_substitution_seconds,
                 symbolic_seconds: self.symbolic_seconds,
                 relative_residual,
+                refinement_steps,
                 unknowns: n,
                 nonzeros: self.plan.nnz(),
                 factor_nonzeros: self.linear.factor_nnz(),
