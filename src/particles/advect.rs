@@ -101,14 +101,20 @@ pub fn advect<V: VelocityField>(
     tableau: &ButcherTableau,
 ) -> Result<AdvectReport, LocateError> {
     let ns = tableau.stages();
+    let mut escaped = vec![false; particles.len()];
     let (xs, cells) = particles.positions_mut();
-    let outcome: Vec<Result<bool, LocateError>> = xs
-        .par_iter_mut()
+    xs.par_iter_mut()
         .zip(cells.par_iter_mut())
+        .zip(escaped.par_iter_mut())
         .enumerate()
-        .map(|(p, (x, cell))| {
+        .try_for_each(|(p, ((x, cell), gone))| {
             let x0 = *x;
             let c0 = *cell as usize;
+            let lost = |d: [f64; 2]| LocateError {
+                particle: p,
+                x: x0[0] + d[0],
+                y: x0[1] + d[1],
+            };
             let mut k = [[0.0f64; 2]; 4];
             let mut c_stage = c0;
             let mut x_stage = x0;
@@ -124,14 +130,11 @@ pub fn advect<V: VelocityField>(
                             c_stage = cell;
                             x_stage = x;
                         }
-                        TrackResult::Escaped => return Ok(true),
-                        TrackResult::Lost => {
-                            return Err(LocateError {
-                                particle: p,
-                                x: x0[0] + disp[0],
-                                y: x0[1] + disp[1],
-                            })
+                        TrackResult::Escaped => {
+                            *gone = true;
+                            return Ok(());
                         }
+                        TrackResult::Lost => return Err(lost(disp)),
                     }
                 }
                 k[s] = velocity.velocity(c_stage, x_stage);
@@ -145,21 +148,15 @@ pub fn advect<V: VelocityField>(
                 TrackResult::Inside { cell: c, x: xe } => {
                     *x = xe;
                     *cell = c as u32;
-                    Ok(false)
+                    Ok(())
                 }
-                TrackResult::Escaped => Ok(true),
-                TrackResult::Lost => Err(LocateError {
-                    particle: p,
-                    x: x0[0] + disp[0],
-                    y: x0[1] + disp[1],
-                }),
+                TrackResult::Escaped => {
+                    *gone = true;
+                    Ok(())
+                }
+                TrackResult::Lost => Err(lost(disp)),
             }
-        })
-        .collect();
-    let mut escaped = Vec::with_capacity(outcome.len());
-    for o in outcome {
-        escaped.push(o?);
-    }
+        })?;
     let n_escaped = escaped.iter().filter(|e| **e).count();
     if n_escaped > 0 {
         particles.remove(&escaped);

@@ -22,6 +22,10 @@ pub struct Particles {
     num_cells: usize,
     props: Vec<Property>,
     sorted: bool,
+    #[serde(skip)]
+    scratch: Vec<f64>,
+    #[serde(skip)]
+    scratch_x: Vec<[f64; 2]>,
 }
 
 impl Particles {
@@ -34,6 +38,8 @@ impl Particles {
             num_cells,
             props: Vec::new(),
             sorted: true,
+            scratch: Vec::new(),
+            scratch_x: Vec::new(),
         }
     }
     /// Adds a property column with `dim` values per particle (initialised to 0).
@@ -109,8 +115,10 @@ impl Particles {
         (&mut self.x, &mut self.cell)
     }
 
-    /// Stable counting sort by host cell, O(N); all property columns follow.
+    /// Stable counting sort by host cell, O(N); all property columns follow. The gathers run in
+    /// parallel and reuse one scratch buffer (no allocation after the first call).
     pub fn sort_by_cell(&mut self) {
+        use rayon::prelude::*;
         let n = self.len();
         let mut counts = vec![0u32; self.num_cells + 1];
         for &c in &self.cell {
@@ -120,7 +128,7 @@ impl Particles {
             counts[i + 1] += counts[i];
         }
         self.offsets.copy_from_slice(&counts);
-        let already = self.cell.windows(2).all(|w| w[0] <= w[1]);
+        let already = self.cell.par_windows(2).all(|w| w[0] <= w[1]);
         if !already {
             let mut perm = vec![0u32; n];
             let mut fill = counts;
@@ -128,16 +136,26 @@ impl Particles {
                 perm[fill[c as usize] as usize] = p as u32;
                 fill[c as usize] += 1;
             }
-            self.x = perm.iter().map(|&p| self.x[p as usize]).collect();
-            self.cell = perm.iter().map(|&p| self.cell[p as usize]).collect();
+            let mut xs = std::mem::take(&mut self.scratch_x);
+            xs.resize(n, [0.0; 2]);
+            xs.par_iter_mut()
+                .zip(perm.par_iter())
+                .for_each(|(o, &p)| *o = self.x[p as usize]);
+            self.scratch_x = std::mem::replace(&mut self.x, xs);
+            let cells: Vec<u32> = perm.par_iter().map(|&p| self.cell[p as usize]).collect();
+            self.cell = cells;
+            let mut buf = std::mem::take(&mut self.scratch);
             for prop in &mut self.props {
                 let d = prop.dim;
-                let mut out = Vec::with_capacity(prop.data.len());
-                for &p in &perm {
-                    out.extend_from_slice(&prop.data[p as usize * d..(p as usize + 1) * d]);
-                }
-                prop.data = out;
+                buf.resize(prop.data.len(), 0.0);
+                buf.par_chunks_mut(d)
+                    .zip(perm.par_iter())
+                    .for_each(|(o, &p)| {
+                        o.copy_from_slice(&prop.data[p as usize * d..(p as usize + 1) * d])
+                    });
+                std::mem::swap(&mut prop.data, &mut buf);
             }
+            self.scratch = buf;
         }
         self.sorted = true;
     }
