@@ -109,6 +109,7 @@ fn dispatch(command: Command) -> Result<(), AppError> {
         } => {
             let loaded = app::load_case(&case, &set)?;
             let opts = RunOptions { out, quiet, force };
+            app::interrupt::install();
             match loaded.config.model {
                 Model::ScalarTransport => {
                     if resume.is_some() {

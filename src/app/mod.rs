@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod interrupt;
 pub mod output;
 pub mod progress;
 pub mod scalar;
@@ -31,6 +32,14 @@ pub enum AppError {
     /// Setting up the discretisation failed.
     #[error("{0}")]
     Setup(String),
+    /// SIGINT / SIGTERM: a checkpoint was written at the given step.
+    #[error("interrupted after step {step}; checkpoint written, continue with --resume {dir}")]
+    Interrupted {
+        /// Last completed step.
+        step: usize,
+        /// Output folder.
+        dir: String,
+    },
 }
 
 impl AppError {
@@ -39,6 +48,7 @@ impl AppError {
         match self {
             AppError::Config(_) | AppError::Input(_) | AppError::Setup(_) => 2,
             AppError::Io(_) | AppError::Flow(_) => 1,
+            AppError::Interrupted { .. } => 130,
         }
     }
 }

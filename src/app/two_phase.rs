@@ -458,6 +458,17 @@ pub fn run_two_phase(
         result.max_div_u = result.max_div_u.max(report.div_u_max);
         result.last = report;
         result.steps_done += 1;
+        if super::interrupt::requested() && sim.step < steps {
+            if let Some(pb) = &progress {
+                pb.abandon();
+            }
+            to_checkpoint(&sim, config, m0, wall).write(&dir)?;
+            log.sync()?;
+            return Err(AppError::Interrupted {
+                step: sim.step,
+                dir: dir.display().to_string(),
+            });
+        }
         if let Some(pb) = &progress {
             pb.set_position(report.step as u64);
             pb.set_message(format!(
