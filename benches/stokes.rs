@@ -7,7 +7,8 @@
 //! values on the same pattern, assembly (element blocks + condensation + scatter), numeric
 //! factorisation, solve (triangular solves + refinement + residual) and back substitution.
 //!
-//! `cargo bench --bench stokes` (optionally `-- <solves>`).
+//! `cargo bench --bench stokes` (optionally `-- <solves>`; `STOKES_REFINE=<n>` sets the largest
+//! number of refinement steps, default 1, taken only above a relative residual of 1e-12).
 
 use pmflow::fem::{DgField, LagrangeTriangle};
 use pmflow::mesh::{rectangle, Diagonal, Side};

@@ -310,7 +310,10 @@ fn free_slip_strong_and_penalty() {
                 }
                 let eu = velocity_l2_error(&mesh, &s.velocity, exact);
                 let ep = pressure_l2_error(&mesh, &s.pressure, manufactured::pressure);
-                println!("{condition:?} k={k} n={n}: ‖u−u_h‖ {eu:.3e} ‖p−p_h‖ {ep:.3e}");
+                println!(
+                    "{condition:?} k={k} n={n}: ‖u−u_h‖ {eu:.3e} ‖p−p_h‖ {ep:.3e} residual {:.1e} (refined {})",
+                    s.statistics.relative_residual, s.statistics.refinement_steps
+                );
                 errors.push((eu, ep));
             }
             let ru = (errors[0].0 / errors[1].0).log2();
