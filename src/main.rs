@@ -157,6 +157,12 @@ fn dispatch(command: Command) -> Result<(), AppError> {
             Ok(())
         }
         Command::Convergence { case, out, set } => {
+            if let Ok(text) = std::fs::read_to_string(&case) {
+                if app::stokes_study::is_stokes_study(&text) {
+                    app::stokes_study::stokes_convergence(&case, &text, &set, out)?;
+                    return Ok(());
+                }
+            }
             let loaded = app::load_case(&case, &set)?;
             let opts = RunOptions {
                 out,

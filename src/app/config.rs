@@ -622,6 +622,16 @@ pub fn parse_case(
     text: &str,
     overrides: &[String],
 ) -> Result<CaseConfig, ConfigError> {
+    parse_with_overrides(path, text, overrides)
+}
+
+/// Parses TOML text into any configuration type with `--set` overrides: schema errors of the
+/// file name its line and key, errors of an override name the option.
+pub fn parse_with_overrides<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<T, ConfigError> {
     if text.trim().is_empty() {
         return Err(ConfigError::Parse {
             path: path.to_path_buf(),
@@ -630,7 +640,7 @@ pub fn parse_case(
         });
     }
     // First the file alone, so schema errors point at a line of the file.
-    let parsed: Result<CaseConfig, toml::de::Error> = toml::from_str(text);
+    let parsed: Result<T, toml::de::Error> = toml::from_str(text);
     if let Err(e) = parsed {
         return Err(parse_error(path, text, &e));
     }
@@ -641,7 +651,7 @@ pub fn parse_case(
     for option in overrides {
         apply_override(&mut table, option)?;
     }
-    CaseConfig::deserialize(toml::Value::Table(table)).map_err(|e| ConfigError::Override {
+    T::deserialize(toml::Value::Table(table)).map_err(|e| ConfigError::Override {
         option: overrides.join(" --set "),
         message: one_line(e.message()),
     })

@@ -8,6 +8,7 @@ pub mod interrupt;
 pub mod output;
 pub mod progress;
 pub mod scalar;
+pub mod stokes_study;
 pub mod two_phase;
 
 pub use config::{load_case, CaseConfig, ConfigError, LoadedCase, Model};
