@@ -56,7 +56,12 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         t.add(crate::flow::Phase::Output, t_out.elapsed().as_secs_f64());
         totals.push(start.elapsed().as_secs_f64());
         if std::env::var("PMFLOW_BENCH_VERBOSE").is_ok() {
-            eprintln!("step {}: solves {:?}", r.step, sim.last_solves());
+            eprintln!(
+                "step {}: solves {:?} stokes residual {:e}",
+                r.step,
+                sim.last_solves(),
+                r.stokes_residual
+            );
             eprintln!(
                 "step {}: projections {:?}",
                 r.step,

@@ -518,22 +518,29 @@ impl Default for BoundariesConfig {
 }
 
 /// `[solver]`: reuse of the sparse factorisations of the global systems across time steps.
+///
+/// With reuse, the previous step's factorisation preconditions a stationary iteration
+/// `x += M⁻¹(b − A x)`; when it does not halve the residual per step or has not reached
+/// `rel_tol` after `max_iterations`, the matrix is refactorised (and every `max_age` solves in
+/// any case). Conservation is unaffected; `rel_tol` sets the accuracy of the facet solve.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverConfig {
-    /// Reuse the previous factorisation of the projection matrices as preconditioner of a
-    /// Richardson iteration and refactorise only when it does not converge (true), or
-    /// factorise every step (false, default: measured faster, the projection matrices change
-    /// too much from step to step for the stale factor to contract).
+    /// Reuse for the two projections (false: measured slower, their matrices change too much
+    /// from step to step for the stale factor to contract).
     #[serde(default)]
-    pub reuse_factorisation: bool,
+    pub reuse_projection_factorisation: bool,
+    /// Reuse for the Stokes system (false: measured slower at 30 × 120, 0.099 vs 0.077 s per
+    /// solve; the stale factor often fails to halve the residual).
+    #[serde(default)]
+    pub reuse_stokes_factorisation: bool,
     /// Relative residual the iteration must reach.
     #[serde(default = "default_rel_tol")]
     pub rel_tol: f64,
     /// Iterations with a stale factor before refactorising.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
-    /// Refactorise at least every this many steps.
+    /// Refactorise at least every this many solves.
     #[serde(default = "default_max_age")]
     pub max_age: usize,
 }
@@ -551,7 +558,8 @@ fn default_max_age() -> usize {
 impl Default for SolverConfig {
     fn default() -> Self {
         SolverConfig {
-            reuse_factorisation: false,
+            reuse_projection_factorisation: false,
+            reuse_stokes_factorisation: false,
             rel_tol: default_rel_tol(),
             max_iterations: default_max_iterations(),
             max_age: default_max_age(),
@@ -560,14 +568,20 @@ impl Default for SolverConfig {
 }
 
 impl SolverConfig {
-    /// The policy, or `None` when every step factorises.
-    pub fn reuse_policy(&self) -> Option<crate::linalg::ReusePolicy> {
-        self.reuse_factorisation
-            .then_some(crate::linalg::ReusePolicy {
-                rel_tol: self.rel_tol,
-                max_iterations: self.max_iterations,
-                max_age: self.max_age,
-            })
+    fn policy(&self, on: bool) -> Option<crate::linalg::ReusePolicy> {
+        on.then_some(crate::linalg::ReusePolicy {
+            rel_tol: self.rel_tol,
+            max_iterations: self.max_iterations,
+            max_age: self.max_age,
+        })
+    }
+    /// Reuse policy of the projections, `None` when they factorise every step.
+    pub fn projection_reuse_policy(&self) -> Option<crate::linalg::ReusePolicy> {
+        self.policy(self.reuse_projection_factorisation)
+    }
+    /// Reuse policy of the Stokes solve.
+    pub fn stokes_reuse_policy(&self) -> Option<crate::linalg::ReusePolicy> {
+        self.policy(self.reuse_stokes_factorisation)
     }
 }
 

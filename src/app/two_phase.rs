@@ -128,6 +128,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         sp.penalty = a;
     }
     sp.free_slip_penalty = config.stokes.free_slip_penalty;
+    sp.reuse = config.solver.stokes_reuse_policy();
     let stokes =
         StokesSolver::new(&mesh, sp, &bcs).map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
     let facet_space = stokes.spaces().facet_velocity.clone();
@@ -162,7 +163,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         tableau: config.particles.advection.tableau(),
         momentum_fallback_l2: tp.momentum_fallback_l2,
         densities: [fluid.rho_light, fluid.rho_heavy],
-        reuse: config.solver.reuse_policy(),
+        reuse: config.solver.projection_reuse_policy(),
     };
     Ok(TwoPhase::new(
         mesh,

@@ -212,6 +212,7 @@ impl TwoPhase {
     pub fn refresh_factorisations(&mut self) {
         self.density_projection.invalidate_factorisation();
         self.momentum_projection.invalidate_factorisation();
+        self.stokes.invalidate_factorisation();
     }
 
     /// What the last global solves did: (density, momentum).

@@ -84,6 +84,9 @@ pub struct StokesParameters {
     /// Largest accepted relative residual `‖b − A x‖/‖b‖` of the condensed system; a larger one
     /// is reported as [`StokesError::Inaccurate`] (a broken-down `LDLᵀ` shows up here).
     pub residual_tolerance: f64,
+    /// Reuse the previous numeric factorisation as preconditioner of a stationary iteration
+    /// (refactorising when it contracts too slowly), or factorise every solve (`None`).
+    pub reuse: Option<crate::linalg::ReusePolicy>,
 }
 
 impl StokesParameters {
@@ -100,6 +103,7 @@ impl StokesParameters {
             refinement_steps: 1,
             refinement_threshold: 1e-12,
             residual_tolerance: 1e-10,
+            reuse: None,
         }
     }
     /// Same, with the given facet velocity space.

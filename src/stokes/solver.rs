@@ -211,6 +211,11 @@ impl StokesSolver {
     pub fn boundary(&self) -> &BoundaryData {
         &self.boundary
     }
+    /// Forces a fresh numeric factorisation at the next solve (when reuse is enabled).
+    pub fn invalidate_factorisation(&mut self) {
+        self.linear.invalidate();
+    }
+
     /// Size of the condensed system.
     pub fn num_unknowns(&self) -> usize {
         self.plan.num_dofs()
@@ -218,6 +223,57 @@ impl StokesSolver {
     /// Re-evaluates the prescribed velocity `g` on `Velocity` sides (time-dependent data).
     pub fn set_boundary_velocity(&mut self, g: &dyn Fn([f64; 2]) -> [f64; 2]) {
         self.boundary.set_velocity(&self.spaces, g);
+    }
+
+    /// Fresh numeric factorisation, direct solve and conditional refinement:
+    /// `(x, factorisation s, solve s, relative residual, refinement steps)`.
+    fn factor_and_solve(&mut self) -> Result<(Vec<f64>, f64, f64, f64, usize), StokesError> {
+        let start = Instant::now();
+        self.linear
+            .factor(&self.values)
+            .map_err(StokesError::Factorization)?;
+        self.factorisations += 1;
+        let factorisation_seconds = start.elapsed().as_secs_f64();
+
+        let start = Instant::now();
+        let n = self.plan.num_dofs();
+        let mut x = self.rhs.clone();
+        self.linear.solve_in_place(&mut x, 1);
+        let (r, ax) = self.work.split_at_mut(n);
+        let residual = |x: &[f64], r: &mut [f64], ax: &mut [f64]| {
+            self.plan.matvec(&self.values, x, ax);
+            for i in 0..n {
+                r[i] = self.rhs[i] - ax[i];
+            }
+            r.iter().map(|v| v * v).sum::<f64>().sqrt()
+        };
+        let norm_b = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let relative = |norm_r: f64| {
+            if norm_b > 0.0 {
+                norm_r / norm_b
+            } else {
+                norm_r
+            }
+        };
+        let mut relative_residual = relative(residual(&x, r, ax));
+        let mut refinement_steps = 0;
+        while refinement_steps < self.params.refinement_steps
+            && (relative_residual.is_nan() || relative_residual > self.params.refinement_threshold)
+        {
+            // r holds b − A x
+            self.linear.solve_in_place(r, 1);
+            x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
+            relative_residual = relative(residual(&x, r, ax));
+            refinement_steps += 1;
+        }
+        let solve_seconds = start.elapsed().as_secs_f64();
+        Ok((
+            x,
+            factorisation_seconds,
+            solve_seconds,
+            relative_residual,
+            refinement_steps,
+        ))
     }
 
     /// One Stokes solve (algorithm.md §8.1–§8.5) with the given coefficients and forcing.
@@ -289,45 +345,27 @@ impl StokesSolver {
         let scatter_seconds = start.elapsed().as_secs_f64();
         let assembly_seconds = condensation_seconds + scatter_seconds;
 
-        let start = Instant::now();
-        self.linear
-            .factor(&self.values)
-            .map_err(StokesError::Factorization)?;
-        self.factorisations += 1;
-        let factorisation_seconds = start.elapsed().as_secs_f64();
-
-        let start = Instant::now();
-        let n = self.plan.num_dofs();
-        let mut x = self.rhs.clone();
-        self.linear.solve_in_place(&mut x, 1);
-        let (r, ax) = self.work.split_at_mut(n);
-        let residual = |x: &[f64], r: &mut [f64], ax: &mut [f64]| {
-            self.plan.matvec(&self.values, x, ax);
-            for i in 0..n {
-                r[i] = self.rhs[i] - ax[i];
-            }
-            r.iter().map(|v| v * v).sum::<f64>().sqrt()
-        };
-        let norm_b = self.rhs.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let relative = |norm_r: f64| {
-            if norm_b > 0.0 {
-                norm_r / norm_b
-            } else {
-                norm_r
-            }
-        };
-        let mut relative_residual = relative(residual(&x, r, ax));
-        let mut refinement_steps = 0;
-        while refinement_steps < self.params.refinement_steps
-            && (relative_residual.is_nan() || relative_residual > self.params.refinement_threshold)
-        {
-            // r holds b − A x
-            self.linear.solve_in_place(r, 1);
-            x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
-            relative_residual = relative(residual(&x, r, ax));
-            refinement_steps += 1;
-        }
-        let solve_seconds = start.elapsed().as_secs_f64();
+        let (mut x, factorisation_seconds, solve_seconds, relative_residual, refinement_steps) =
+            match self.params.reuse {
+                Some(policy) => {
+                    let mut x = self.rhs.clone();
+                    let info = self
+                        .linear
+                        .solve_reusing(&self.plan, &self.values, &mut x, 1, &policy)
+                        .map_err(StokesError::Factorization)?;
+                    if info.refactored {
+                        self.factorisations += 1;
+                    }
+                    (
+                        x,
+                        info.factor_seconds,
+                        info.solve_seconds,
+                        info.relative_residual,
+                        info.iterations,
+                    )
+                }
+                None => self.factor_and_solve()?,
+            };
         if relative_residual.is_nan() || relative_residual > self.params.residual_tolerance {
             return Err(StokesError::Inaccurate {
                 residual: relative_residual,
@@ -384,7 +422,7 @@ impl StokesSolver {
                 symbolic_seconds: self.symbolic_seconds,
                 relative_residual,
                 refinement_steps,
-                unknowns: n,
+                unknowns: self.plan.num_dofs(),
                 nonzeros: self.plan.nnz(),
                 factor_nonzeros: self.linear.factor_nnz(),
                 factorisations: self.factorisations,
