@@ -564,6 +564,40 @@ impl TwoPhase {
     }
 }
 
+impl TwoPhase {
+    /// Amplitude of the `cos(2πx/λ)` mode of the interface height, from the density field:
+    /// for a sharp interface `y = y0 + η cos(2πx/λ) + …` with the heavy fluid above,
+    /// `∫_Ω ρ cos(2πx/λ) = −(ρ_heavy − ρ_light) η L_x / 2` (λ dividing the width `L_x`), so
+    /// `η = −2 ∫ρ_h cos(2πx/λ) / ((ρ_heavy − ρ_light) L_x)`. Integrates the whole field, so
+    /// particle noise averages out (used for the linear growth rate, algorithm.md §13.3).
+    pub fn interface_mode(&self, wavelength: f64) -> f64 {
+        let basis = &self.basis;
+        let tables = CellTables::new(basis, basis.degree + 8);
+        let n = basis.dim();
+        let mesh = &self.mesh;
+        let rho = &self.state.rho;
+        let k = 2.0 * std::f64::consts::PI / wavelength;
+        let integral: f64 = (0..mesh.num_cells())
+            .into_par_iter()
+            .map(|c| {
+                let g = mesh.cell_geometry(c);
+                let v = rho.cell(c);
+                let mut s = 0.0;
+                for q in 0..tables.num_points() {
+                    let x = g.to_physical(tables.rule.points[q]);
+                    let phi = tables.phi_at(q);
+                    let r: f64 = (0..n).map(|i| phi[i] * v[i]).sum();
+                    s += tables.weight(q, g) * r * (k * x[0]).cos();
+                }
+                s
+            })
+            .sum();
+        let width = mesh.domain[1][0] - mesh.domain[0][0];
+        let [rl, rh] = self.params.densities;
+        -2.0 * integral / ((rh - rl) * width)
+    }
+}
+
 /// `max_K max_{x ∈ K} |∇·u_h|` over the quadrature points of a degree-`2k` rule.
 pub fn max_divergence(mesh: &Mesh, basis: &LagrangeTriangle, velocity: &DgField) -> f64 {
     let tables = CellTables::new(basis, 2 * basis.degree);
