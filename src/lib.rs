@@ -8,6 +8,14 @@
 //! Layers (arrows point down): `app` → `flow` → {`projection`, `stokes`, `particles`} → `fem` →
 //! `mesh`; `linalg` and `io` are leaves.
 
+// Numerical kernels index several arrays with one loop variable, and comparisons are written
+// `!(x > 0.0)` on purpose so that NaN fails them.
+#![allow(
+    clippy::needless_range_loop,
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::nonminimal_bool
+)]
+
 pub mod app;
 pub mod fem;
 pub mod flow;

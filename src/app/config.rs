@@ -586,7 +586,7 @@ impl SolverConfig {
 }
 
 /// `[output]`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputConfig {
     /// Steps between VTK snapshots (0 = none; the initial and final states are always written
@@ -596,15 +596,6 @@ pub struct OutputConfig {
     /// Steps between checkpoints (0 = only at the end).
     #[serde(default)]
     pub checkpoint_every: usize,
-}
-
-impl Default for OutputConfig {
-    fn default() -> Self {
-        OutputConfig {
-            every: 0,
-            checkpoint_every: 0,
-        }
-    }
 }
 
 /// A case file with its overrides applied and validated.

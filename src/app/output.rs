@@ -96,6 +96,7 @@ impl Snapshots {
     /// Writes the mesh fields (`fields/fields_<step>.vtu`, discontinuous: each cell has its own
     /// three vertices and the vertex values of every field) and the particles with their
     /// properties.
+    #[allow(clippy::too_many_arguments)]
     pub fn write(
         &mut self,
         step: usize,

@@ -63,6 +63,7 @@ pub struct ScalarStepReport {
 
 impl ScalarTransport {
     /// Sets up the run: `psi` is `ψ_h^0`, `particles` carry `ψ_p` in property `value`.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         mesh: Mesh,
         tracker: Tracker,
