@@ -3,11 +3,11 @@
 //! them, constrained by the cell-wise conservation law with `ψ* = ψ_h^n` (algorithm.md §5).
 
 use super::{FlowError, Phase, PhaseTimes};
-use crate::fem::{CellTables, DgField};
+use crate::fem::DgField;
 use crate::mesh::Mesh;
 use crate::particles::{advect, ButcherTableau, ConstantVelocity, Particles, PropertyId, Tracker};
 use crate::projection::{
-    cell_integrals, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
+    Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
 };
 use std::time::Instant;
 
@@ -35,7 +35,6 @@ pub struct ScalarTransport {
     pub step: usize,
     /// Current time.
     pub time: f64,
-    mass_tables: CellTables,
 }
 
 /// What one step produced.
@@ -77,7 +76,6 @@ impl ScalarTransport {
         let k = psi.degree;
         let projection = PdeProjection::new(&mesh, k, params)
             .map_err(|source| FlowError::Projection { step: 0, source })?;
-        let mass_tables = CellTables::new(&projection.basis, 2 * k);
         Ok(ScalarTransport {
             mesh,
             tracker,
@@ -90,13 +88,12 @@ impl ScalarTransport {
             tableau,
             step: 0,
             time: 0.0,
-            mass_tables,
         })
     }
 
     /// `∫_Ω ψ_h`.
     pub fn mass(&self) -> f64 {
-        self.psi.integral(&self.mesh, &self.mass_tables)[0]
+        self.projection.integral(&self.psi)[0]
     }
 
     /// One step `n → n+1`: advect, then project.
@@ -115,7 +112,7 @@ impl ScalarTransport {
         .map_err(|source| FlowError::Locate { step, source })?;
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
         let t = Instant::now();
-        let old = cell_integrals(&self.mesh, &self.mass_tables, &self.psi);
+        let old = self.projection.cell_integrals(&self.psi);
         let out = self
             .projection
             .project(

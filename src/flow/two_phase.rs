@@ -242,7 +242,7 @@ impl TwoPhase {
 
     /// `∫_Ω ρ_h^n`.
     pub fn mass(&self) -> f64 {
-        self.state.rho.integral(&self.mesh, &self.tables)[0]
+        self.density_projection.integral(&self.state.rho)[0]
     }
 
     /// One step `n → n+1` in the order of algorithm.md §9.2.
@@ -278,7 +278,7 @@ impl TwoPhase {
                 field: &self.state.velocity,
             },
         };
-        let old_mass = crate::projection::cell_integrals(&self.mesh, &self.tables, &self.state.rho);
+        let old_mass = self.density_projection.cell_integrals(&self.state.rho);
         let density = self
             .density_projection
             .project(

@@ -127,6 +127,13 @@ pub struct PdeProjection {
     condensed_rhs: Vec<f64>,
     back_y: Vec<f64>,
     back_z: Vec<f64>,
+    /// `∫_K φ_i` per cell (`num_cells × n`): the unweighted constraint weights, also used for
+    /// every cell integral of a field in this space, so that the old state `R`, the constraint
+    /// row `G` and the reported mass are computed by the same arithmetic.
+    unit_weights: Vec<f64>,
+    /// Per cell `[g (n), h (n_facet), v = K⁻¹ e_λ (n + 1)]` for the refinement of the
+    /// constraint row in the back-substitution.
+    back_refine: Vec<f64>,
     last_timings: ProjectionTimings,
     reuse: Option<ReusePolicy>,
     last_solve: SolveInfo,
@@ -160,13 +167,29 @@ impl PdeProjection {
             .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
         let n = basis.dim();
+        let mut unit_weights = vec![0.0; nc * n];
+        unit_weights
+            .par_chunks_mut(n)
+            .enumerate()
+            .for_each(|(c, gw)| {
+                let geo = mesh.cell_geometry(c);
+                for q in 0..cell_tables.num_points() {
+                    let w = cell_tables.weight(q, geo);
+                    let phi = cell_tables.phi_at(q);
+                    for i in 0..n {
+                        gw[i] += w * phi[i];
+                    }
+                }
+            });
         Ok(PdeProjection {
+            unit_weights,
             params,
             flux: vec![0.0; nc * 3 * facet_tables.num_points()],
             condensed: vec![0.0; nc * nfd * nfd],
             condensed_rhs: Vec::new(),
             back_y: vec![0.0; nc * (n + 1) * nfd],
             back_z: Vec::new(),
+            back_refine: vec![0.0; nc * (n + nfd + n + 1)],
             last_timings: ProjectionTimings::default(),
             reuse: None,
             last_solve: SolveInfo::default(),
@@ -200,6 +223,36 @@ impl PdeProjection {
     /// What the global solve of the last call did.
     pub fn last_solve(&self) -> SolveInfo {
         self.last_solve
+    }
+
+    /// `∫_K ψ` per cell and component of a field of this projection's space, with the same
+    /// arithmetic as the constraint row (use it for `old_integrals` and for mass balances).
+    pub fn cell_integrals(&self, field: &DgField) -> Vec<f64> {
+        let n = self.basis.dim();
+        assert_eq!(field.nodes_per_cell, n, "field of another degree");
+        let dim = field.components;
+        let mut out = vec![0.0; self.unit_weights.len() / n * dim];
+        out.par_chunks_mut(dim).enumerate().for_each(|(c, o)| {
+            let gw = &self.unit_weights[c * n..(c + 1) * n];
+            let v = field.cell(c);
+            for comp in 0..dim {
+                for i in 0..n {
+                    o[comp] += gw[i] * v[i * dim + comp];
+                }
+            }
+        });
+        out
+    }
+
+    /// `∫_Ω ψ` per component (up to 2): compensated sum of [`PdeProjection::cell_integrals`].
+    pub fn integral(&self, field: &DgField) -> [f64; 2] {
+        let ci = self.cell_integrals(field);
+        let dim = field.components;
+        let mut s = [0.0; 2];
+        for (comp, v) in s.iter_mut().enumerate().take(dim) {
+            *v = compensated_sum(ci.iter().skip(comp).step_by(dim).copied());
+        }
+        s
     }
 
     /// Phase timings of the last [`PdeProjection::project`] call.
@@ -297,19 +350,21 @@ impl PdeProjection {
         self.condensed_rhs.resize(nc * nfd * dim, 0.0);
         self.back_z.resize(nc * nl * dim, 0.0);
         let nq = self.facet_tables.num_points();
-        let (ct, ft, basis, flux) = (
+        let (ct, ft, basis, flux, unit_weights) = (
             &self.cell_tables,
             &self.facet_tables,
             &self.basis,
             &self.flux,
+            &self.unit_weights,
         );
         self.condensed
             .par_chunks_mut(nfd * nfd)
             .zip(self.condensed_rhs.par_chunks_mut(nfd * dim))
             .zip(self.back_y.par_chunks_mut(nl * nfd))
             .zip(self.back_z.par_chunks_mut(nl * dim))
+            .zip(self.back_refine.par_chunks_mut(n + nfd + nl))
             .enumerate()
-            .try_for_each_init(Scratch::default, |s, (c, (((sc, sr), y), z))| {
+            .try_for_each_init(Scratch::default, |s, (c, ((((sc, sr), y), z), refine))| {
                 s.a.resize(n * n, 0.0);
                 s.g.resize(n, 0.0);
                 s.c.resize(nl * nfd, 0.0);
@@ -327,20 +382,19 @@ impl PdeProjection {
                 }
                 let geo = mesh.cell_geometry(c);
                 // cell terms: ζ ∫∇φ·∇φ and G = ∫ w φ / Δt
-                s.g.iter_mut().for_each(|v| *v = 0.0);
+                match input.cell_weight {
+                    None => s.g.copy_from_slice(&unit_weights[c * n..(c + 1) * n]),
+                    Some(_) => s.g.iter_mut().for_each(|v| *v = 0.0),
+                }
                 for q in 0..ct.num_points() {
                     let w = ct.weight(q, geo);
                     let phi = ct.phi_at(q);
-                    let weight = match input.cell_weight {
-                        None => 1.0,
-                        Some((wb, wf)) => {
-                            let mut v = [0.0];
-                            wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
-                            v[0]
+                    if let Some((wb, wf)) = input.cell_weight {
+                        let mut v = [0.0];
+                        wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+                        for i in 0..n {
+                            s.g[i] += w * v[0] * phi[i];
                         }
-                    };
-                    for i in 0..n {
-                        s.g[i] += w * weight * phi[i] / dt;
                     }
                     if zeta != 0.0 {
                         let dphi = &ct.dphi[q * n..(q + 1) * n];
@@ -373,7 +427,7 @@ impl PdeProjection {
                             }
                         }
                         for r in 0..m {
-                            s.c[n * nfd + j * m + r] += w * fl * fphi[r];
+                            s.c[n * nfd + j * m + r] += dt * w * fl * fphi[r];
                             for rr in 0..m {
                                 sc[(j * m + r) * nfd + j * m + rr] += beta * w * fphi[r] * fphi[rr];
                             }
@@ -387,6 +441,13 @@ impl PdeProjection {
                         found,
                         degree: k,
                     })?;
+                // data of the constraint-row refinement: g, h and v = K⁻¹ e_λ
+                refine[..n].copy_from_slice(&s.g);
+                refine[n..n + nfd].copy_from_slice(&s.c[n * nfd..(n + 1) * nfd]);
+                s.col[..nl].iter_mut().for_each(|v| *v = 0.0);
+                s.col[n] = 1.0;
+                s.saddle.solve_in_place(&mut s.col[..nl]);
+                refine[n + nfd..].copy_from_slice(&s.col[..nl]);
                 // Y = K⁻¹ C (column by column)
                 for col in 0..nfd {
                     for i in 0..nl {
@@ -402,7 +463,7 @@ impl PdeProjection {
                     for i in 0..n {
                         s.col[i] = qp[i * dim + comp];
                     }
-                    s.col[n] = input.old_integrals[c * dim + comp] / dt;
+                    s.col[n] = input.old_integrals[c * dim + comp];
                     s.saddle.solve_in_place(&mut s.col[..nl]);
                     for i in 0..nl {
                         z[i * dim + comp] = s.col[i];
@@ -484,42 +545,51 @@ impl PdeProjection {
         };
         let facet_values = rhs;
         let t3 = Instant::now();
-        // back-substitution: [ψ; λ] = z − Y ψ̄_K
+        // back-substitution: [ψ; λ] = z − Y ψ̄_K, then one refinement step of the constraint
+        // row (the cell's conservation law): ρ = R − h·ψ̄ − g·ψ, [ψ; λ] += ρ K⁻¹ e_λ. It removes
+        // the rounding bias of the Schur-complement solve, which otherwise shows as a slow
+        // systematic drift of the total mass over thousands of steps.
         let mut field = DgField::zeros(nc, k, dim);
+        let mut multiplier = vec![0.0; nc * dim];
         let trace = &self.trace;
-        let (by, bz) = (&self.back_y, &self.back_z);
+        let (by, bz, br) = (&self.back_y, &self.back_z, &self.back_refine);
+        let old = input.old_integrals;
         field
             .values
             .par_chunks_mut(n * dim)
+            .zip(multiplier.par_chunks_mut(dim))
             .enumerate()
-            .for_each(|(c, out)| {
+            .for_each(|(c, (out, lam))| {
                 let dofs = trace.cell_dofs(c);
                 let y = &by[c * nl * nfd..(c + 1) * nl * nfd];
                 let z = &bz[c * nl * dim..(c + 1) * nl * dim];
+                let refine = &br[c * (n + nfd + nl)..(c + 1) * (n + nfd + nl)];
+                let (g, rest) = refine.split_at(n);
+                let (h, v) = rest.split_at(nfd);
+                let mut x = [0.0; MAX_BASIS + 1];
                 for comp in 0..dim {
-                    for i in 0..n {
-                        let mut v = z[i * dim + comp];
-                        for (col, &d) in dofs.iter().enumerate() {
-                            v -= y[i * nfd + col] * facet_values[comp * nd + d as usize];
+                    let fv = |col: usize| facet_values[comp * nd + dofs[col] as usize];
+                    for i in 0..nl {
+                        let mut val = z[i * dim + comp];
+                        for col in 0..nfd {
+                            val -= y[i * nfd + col] * fv(col);
                         }
-                        out[i * dim + comp] = v;
+                        x[i] = val;
                     }
-                }
-            });
-        let mut multiplier = vec![0.0; nc * dim];
-        multiplier
-            .par_chunks_mut(dim)
-            .enumerate()
-            .for_each(|(c, out)| {
-                let dofs = trace.cell_dofs(c);
-                let y = &by[(c * nl + n) * nfd..(c * nl + n + 1) * nfd];
-                let z = &bz[(c * nl + n) * dim..(c * nl + n + 1) * dim];
-                for comp in 0..dim {
-                    let mut v = z[comp];
-                    for (col, &d) in dofs.iter().enumerate() {
-                        v -= y[col] * facet_values[comp * nd + d as usize];
+                    let mut rho = old[c * dim + comp];
+                    for col in 0..nfd {
+                        rho -= h[col] * fv(col);
                     }
-                    out[comp] = v;
+                    for i in 0..n {
+                        rho -= g[i] * x[i];
+                    }
+                    for i in 0..nl {
+                        x[i] += rho * v[i];
+                    }
+                    for i in 0..n {
+                        out[i * dim + comp] = x[i];
+                    }
+                    lam[comp] = x[n];
                 }
             });
         if let Some(c) = field.first_non_finite_cell() {
@@ -565,30 +635,36 @@ impl PdeProjection {
         let nq = self.facet_tables.num_points();
         let m = self.degree() + 1;
         let (ct, ft) = (&self.cell_tables, &self.facet_tables);
-        (0..mesh.num_cells())
+        let per_cell: Vec<Balance> = (0..mesh.num_cells())
             .into_par_iter()
             .map(|c| {
                 let geo = mesh.cell_geometry(c);
                 let vals = field.cell(c);
                 let mut b = Balance::default();
                 let mut cellsum = [0.0; 2];
-                for q in 0..ct.num_points() {
-                    let w = ct.weight(q, geo);
-                    let phi = ct.phi_at(q);
-                    let weight = match input.cell_weight {
-                        None => 1.0,
-                        Some((wb, wf)) => {
-                            let mut v = [0.0];
-                            wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
-                            v[0]
+                match input.cell_weight {
+                    None => {
+                        let gw = &self.unit_weights[c * n..(c + 1) * n];
+                        for comp in 0..dim {
+                            for i in 0..n {
+                                cellsum[comp] += gw[i] * vals[i * dim + comp];
+                            }
                         }
-                    };
-                    for comp in 0..dim {
-                        let mut v = 0.0;
-                        for i in 0..n {
-                            v += phi[i] * vals[i * dim + comp];
+                    }
+                    Some((wb, wf)) => {
+                        for q in 0..ct.num_points() {
+                            let w = ct.weight(q, geo);
+                            let phi = ct.phi_at(q);
+                            let mut wv = [0.0];
+                            wf.eval_reference(wb, c, ct.rule.points[q], &mut wv);
+                            for comp in 0..dim {
+                                let mut v = 0.0;
+                                for i in 0..n {
+                                    v += phi[i] * vals[i * dim + comp];
+                                }
+                                cellsum[comp] += w * wv[0] * v;
+                            }
                         }
-                        cellsum[comp] += w * weight * v;
                     }
                 }
                 let mut r = [0.0; 2];
@@ -618,16 +694,33 @@ impl PdeProjection {
                 b.residual = r[0] * r[0] + r[1] * r[1];
                 b
             })
-            .reduce(Balance::default, |a, b| Balance {
-                residual: a.residual + b.residual,
-                boundary_flux: [
-                    a.boundary_flux[0] + b.boundary_flux[0],
-                    a.boundary_flux[1] + b.boundary_flux[1],
-                ],
-                integral: [a.integral[0] + b.integral[0], a.integral[1] + b.integral[1]],
-            })
-            .finish()
+            .collect();
+        // serial, cell-ordered, compensated sums: reproducible bit for bit, and accurate to a
+        // few ulp of the total (a plain sum of ~10⁵ cell masses would add ~10⁻¹⁴ of noise)
+        let mut out = Balance::default();
+        let total = |f: &dyn Fn(&Balance) -> f64| compensated_sum(per_cell.iter().map(f));
+        out.residual = total(&|b| b.residual);
+        for comp in 0..2 {
+            out.boundary_flux[comp] = total(&|b| b.boundary_flux[comp]);
+            out.integral[comp] = total(&|b| b.integral[comp]);
+        }
+        out.finish()
     }
+}
+
+/// Neumaier's compensated sum (error ≈ one rounding of the result, independent of the count).
+pub fn compensated_sum(values: impl Iterator<Item = f64>) -> f64 {
+    let (mut sum, mut comp) = (0.0f64, 0.0f64);
+    for v in values {
+        let t = sum + v;
+        if sum.abs() >= v.abs() {
+            comp += (sum - t) + v;
+        } else {
+            comp += (v - t) + sum;
+        }
+        sum = t;
+    }
+    sum + comp
 }
 
 #[derive(Clone, Copy, Default)]
