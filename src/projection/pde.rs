@@ -131,9 +131,6 @@ pub struct PdeProjection {
     /// every cell integral of a field in this space, so that the old state `R`, the constraint
     /// row `G` and the reported mass are computed by the same arithmetic.
     unit_weights: Vec<f64>,
-    /// Per cell `[g (n), h (n_facet), v = K⁻¹ e_λ (n + 1)]` for the refinement of the
-    /// constraint row in the back-substitution.
-    back_refine: Vec<f64>,
     last_timings: ProjectionTimings,
     reuse: Option<ReusePolicy>,
     last_solve: SolveInfo,
@@ -189,7 +186,6 @@ impl PdeProjection {
             condensed_rhs: Vec::new(),
             back_y: vec![0.0; nc * (n + 1) * nfd],
             back_z: Vec::new(),
-            back_refine: vec![0.0; nc * (n + nfd + n + 1)],
             last_timings: ProjectionTimings::default(),
             reuse: None,
             last_solve: SolveInfo::default(),
@@ -362,9 +358,8 @@ impl PdeProjection {
             .zip(self.condensed_rhs.par_chunks_mut(nfd * dim))
             .zip(self.back_y.par_chunks_mut(nl * nfd))
             .zip(self.back_z.par_chunks_mut(nl * dim))
-            .zip(self.back_refine.par_chunks_mut(n + nfd + nl))
             .enumerate()
-            .try_for_each_init(Scratch::default, |s, (c, ((((sc, sr), y), z), refine))| {
+            .try_for_each_init(Scratch::default, |s, (c, (((sc, sr), y), z))| {
                 s.a.resize(n * n, 0.0);
                 s.g.resize(n, 0.0);
                 s.c.resize(nl * nfd, 0.0);
@@ -441,13 +436,6 @@ impl PdeProjection {
                         found,
                         degree: k,
                     })?;
-                // data of the constraint-row refinement: g, h and v = K⁻¹ e_λ
-                refine[..n].copy_from_slice(&s.g);
-                refine[n..n + nfd].copy_from_slice(&s.c[n * nfd..(n + 1) * nfd]);
-                s.col[..nl].iter_mut().for_each(|v| *v = 0.0);
-                s.col[n] = 1.0;
-                s.saddle.solve_in_place(&mut s.col[..nl]);
-                refine[n + nfd..].copy_from_slice(&s.col[..nl]);
                 // Y = K⁻¹ C (column by column)
                 for col in 0..nfd {
                     for i in 0..nl {
@@ -545,15 +533,11 @@ impl PdeProjection {
         };
         let facet_values = rhs;
         let t3 = Instant::now();
-        // back-substitution: [ψ; λ] = z − Y ψ̄_K, then one refinement step of the constraint
-        // row (the cell's conservation law): ρ = R − h·ψ̄ − g·ψ, [ψ; λ] += ρ K⁻¹ e_λ. It removes
-        // the rounding bias of the Schur-complement solve, which otherwise shows as a slow
-        // systematic drift of the total mass over thousands of steps.
+        // back-substitution: [ψ; λ] = z − Y ψ̄_K
         let mut field = DgField::zeros(nc, k, dim);
         let mut multiplier = vec![0.0; nc * dim];
         let trace = &self.trace;
-        let (by, bz, br) = (&self.back_y, &self.back_z, &self.back_refine);
-        let old = input.old_integrals;
+        let (by, bz) = (&self.back_y, &self.back_z);
         field
             .values
             .par_chunks_mut(n * dim)
@@ -563,9 +547,6 @@ impl PdeProjection {
                 let dofs = trace.cell_dofs(c);
                 let y = &by[c * nl * nfd..(c + 1) * nl * nfd];
                 let z = &bz[c * nl * dim..(c + 1) * nl * dim];
-                let refine = &br[c * (n + nfd + nl)..(c + 1) * (n + nfd + nl)];
-                let (g, rest) = refine.split_at(n);
-                let (h, v) = rest.split_at(nfd);
                 let mut x = [0.0; MAX_BASIS + 1];
                 for comp in 0..dim {
                     let fv = |col: usize| facet_values[comp * nd + dofs[col] as usize];
@@ -575,16 +556,6 @@ impl PdeProjection {
                             val -= y[i * nfd + col] * fv(col);
                         }
                         x[i] = val;
-                    }
-                    let mut rho = old[c * dim + comp];
-                    for col in 0..nfd {
-                        rho -= h[col] * fv(col);
-                    }
-                    for i in 0..n {
-                        rho -= g[i] * x[i];
-                    }
-                    for i in 0..nl {
-                        x[i] += rho * v[i];
                     }
                     for i in 0..n {
                         out[i * dim + comp] = x[i];
