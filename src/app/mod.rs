@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod growth;
 pub mod interrupt;
 pub mod output;
 pub mod progress;

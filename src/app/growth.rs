@@ -1,0 +1,76 @@
+//! Linear growth rate of a Rayleigh–Taylor case (algorithm.md §13.3): run a case, record the
+//! amplitude η(t) of the cos(2πx/λ) interface mode, fit d ln η / dt over a window.
+
+use super::config::CaseConfig;
+use super::two_phase::build_two_phase;
+use super::AppError;
+use crate::flow::PhaseTimes;
+
+/// Linear-theory growth rate `n √(W/g)` of the seed's case (A = 0.5, Re = 256, equal ν).
+pub const LINEAR_THEORY_RATE: f64 = 1.4928;
+
+/// A sampled mode history and its fitted growth rate.
+#[derive(Clone, Debug)]
+pub struct GrowthFit {
+    /// Sample times.
+    pub time: Vec<f64>,
+    /// Mode amplitudes η at those times.
+    pub amplitude: Vec<f64>,
+    /// Least-squares slope of ln η over the window.
+    pub rate: f64,
+    /// The fit window.
+    pub window: [f64; 2],
+}
+
+/// Least-squares slope of `ln η` against `t` on `[t0, t1]` (samples with η > 0).
+pub fn fit_rate(time: &[f64], amplitude: &[f64], t0: f64, t1: f64) -> f64 {
+    let pts: Vec<(f64, f64)> = time
+        .iter()
+        .zip(amplitude)
+        .filter(|(t, e)| **t >= t0 && **t <= t1 && **e > 0.0)
+        .map(|(t, e)| (*t, e.ln()))
+        .collect();
+    let n = pts.len() as f64;
+    let (mx, my) = pts
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+    let (sxy, sxx) = pts.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
+    });
+    sxy / sxx
+}
+
+/// Runs `config` to `t1` (plus a little), sampling η every `every` steps, and fits the rate on
+/// `[t0, t1]`.
+pub fn growth_rate(
+    config: &CaseConfig,
+    every: usize,
+    t0: f64,
+    t1: f64,
+) -> Result<GrowthFit, AppError> {
+    let lambda = config
+        .interface
+        .as_ref()
+        .ok_or_else(|| AppError::Input("growth rate needs an [interface] table".into()))?
+        .wavelength;
+    let mut sim = build_two_phase(config)?;
+    let mut time = vec![0.0];
+    let mut amplitude = vec![sim.interface_mode(lambda)];
+    let mut times = PhaseTimes::default();
+    let dt = config.time.dt;
+    let steps = ((t1 / dt).ceil() as usize).max(1);
+    for s in 1..=steps {
+        sim.step(dt, &mut times)?;
+        if s % every.max(1) == 0 || s == steps {
+            time.push(sim.time);
+            amplitude.push(sim.interface_mode(lambda));
+        }
+    }
+    let rate = fit_rate(&time, &amplitude, t0, t1);
+    Ok(GrowthFit {
+        time,
+        amplitude,
+        rate,
+        window: [t0, t1],
+    })
+}
