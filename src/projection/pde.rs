@@ -132,6 +132,8 @@ pub struct PdeProjection {
     /// row `G` and the reported mass are computed by the same arithmetic.
     unit_weights: Vec<f64>,
     last_timings: ProjectionTimings,
+    /// Values of the condensed matrix (kept between calls: no page faults per step).
+    values: Vec<f64>,
     reuse: Option<ReusePolicy>,
     last_solve: SolveInfo,
 }
@@ -187,6 +189,7 @@ impl PdeProjection {
             back_y: vec![0.0; nc * (n + 1) * nfd],
             back_z: Vec::new(),
             last_timings: ProjectionTimings::default(),
+            values: Vec::new(),
             reuse: None,
             last_solve: SolveInfo::default(),
             basis,
@@ -478,7 +481,9 @@ impl PdeProjection {
             })?;
         // serial scatter in cell order (deterministic)
         let nd = self.trace.num_dofs;
-        let mut values = self.plan.zero_values();
+        let mut values = std::mem::take(&mut self.values);
+        values.clear();
+        values.resize(self.plan.nnz(), 0.0);
         let mut rhs = vec![0.0; nd * dim];
         let mut lrhs = vec![0.0; nfd];
         for c in 0..nc {
@@ -531,6 +536,7 @@ impl PdeProjection {
                 (info.factor_seconds, info.solve_seconds)
             }
         };
+        self.values = values;
         let facet_values = rhs;
         let t3 = Instant::now();
         // back-substitution: [ψ; λ] = z − Y ψ̄_K
