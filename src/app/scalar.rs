@@ -298,6 +298,12 @@ pub fn refined(config: &CaseConfig, k: usize, level: usize) -> CaseConfig {
 }
 
 /// The translating-pulse study (Table 1): every `k` of `[convergence]` on every level.
+///
+/// The runs are independent, so they are spread over the rayon threads: greedy longest-first
+/// bins by an estimated cost (steps × facet unknowns^1.5), one bin per thread, each run inside
+/// still using the cell-parallel loops. The sparse factorisation of a run is sequential, so
+/// this keeps both cores busy. Rows are reported (and `on_row` called) in table order once all
+/// runs are done; `wall_s` is each run's own time, measured while the others run too.
 pub fn convergence_scalar(
     config: &CaseConfig,
     mut on_row: impl FnMut(&ConvergenceRow),
@@ -306,27 +312,67 @@ pub fn convergence_scalar(
         .convergence
         .as_ref()
         .ok_or_else(|| AppError::Input("the case has no [convergence] table (levels, k)".into()))?;
-    let mut rows = Vec::new();
-    for &k in &conv.k {
-        let mut prev: Option<f64> = None;
-        for level in 0..conv.levels {
-            let c = refined(config, k, level);
-            let (_, r) = run_scalar_steps(&c, |_, _, _| Ok(()))?;
-            let row = ConvergenceRow {
-                k,
-                cells: r.cells,
-                dt: c.time.dt,
-                particles: r.particles,
-                l2_error: r.l2_error,
-                rate: prev.map(|e| (e / r.l2_error).log2()).unwrap_or(f64::NAN),
-                local_mass_residual: r.max_local_residual,
-                global_mass_error: r.global_mass_error,
-                wall_s: r.wall_s,
-            };
-            prev = Some(r.l2_error);
-            on_row(&row);
-            rows.push(row);
+    let jobs: Vec<(usize, usize)> = conv
+        .k
+        .iter()
+        .flat_map(|&k| (0..conv.levels).map(move |level| (k, level)))
+        .collect();
+    let cost = |&(k, level): &(usize, usize)| {
+        let c = refined(config, k, level);
+        let facets = 1.5
+            * (c.mesh.cells[0] * c.mesh.cells[1] * c.mesh.diagonal.triangles_per_rectangle())
+                as f64;
+        c.time.steps() as f64 * (facets * (k + 1) as f64).powf(1.5)
+    };
+    let nbins = rayon::current_num_threads().clamp(1, jobs.len().max(1));
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    order.sort_by(|a, b| cost(&jobs[*b]).total_cmp(&cost(&jobs[*a])));
+    let mut bins: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); nbins];
+    for j in order {
+        let lightest = (0..nbins)
+            .min_by(|a, b| bins[*a].0.total_cmp(&bins[*b].0))
+            .expect("at least one bin");
+        bins[lightest].0 += cost(&jobs[j]);
+        bins[lightest].1.push(j);
+    }
+    let results: std::sync::Mutex<Vec<Option<Result<(CaseConfig, ScalarRunResult), AppError>>>> =
+        std::sync::Mutex::new((0..jobs.len()).map(|_| None).collect());
+    rayon::scope(|scope| {
+        for (_, bin) in &bins {
+            let (jobs, results) = (&jobs, &results);
+            scope.spawn(move |_| {
+                for &j in bin {
+                    let (k, level) = jobs[j];
+                    let c = refined(config, k, level);
+                    let r = run_scalar_steps(&c, |_, _, _| Ok(())).map(|(_, r)| (c, r));
+                    results.lock().expect("no poisoned lock")[j] = Some(r);
+                }
+            });
         }
+    });
+    let results = results.into_inner().expect("no poisoned lock");
+    let mut rows = Vec::with_capacity(jobs.len());
+    let mut prev: Option<(usize, f64)> = None;
+    for (j, res) in results.into_iter().enumerate() {
+        let (c, r) = res.expect("every job ran")?;
+        let k = jobs[j].0;
+        let row = ConvergenceRow {
+            k,
+            cells: r.cells,
+            dt: c.time.dt,
+            particles: r.particles,
+            l2_error: r.l2_error,
+            rate: match prev {
+                Some((pk, e)) if pk == k => (e / r.l2_error).log2(),
+                _ => f64::NAN,
+            },
+            local_mass_residual: r.max_local_residual,
+            global_mass_error: r.global_mass_error,
+            wall_s: r.wall_s,
+        };
+        prev = Some((k, r.l2_error));
+        on_row(&row);
+        rows.push(row);
     }
     Ok(rows)
 }
