@@ -335,7 +335,8 @@ pub fn convergence_scalar(
         bins[lightest].0 += cost(&jobs[j]);
         bins[lightest].1.push(j);
     }
-    let results: std::sync::Mutex<Vec<Option<Result<(CaseConfig, ScalarRunResult), AppError>>>> =
+    type Outcome = Option<Result<(CaseConfig, ScalarRunResult), AppError>>;
+    let results: std::sync::Mutex<Vec<Outcome>> =
         std::sync::Mutex::new((0..jobs.len()).map(|_| None).collect());
     rayon::scope(|scope| {
         for (_, bin) in &bins {
