@@ -33,22 +33,7 @@ const STEPS: usize = 500;
 const OUTPUT_EVERY: usize = 100;
 
 /// Diagnostics columns of a two-phase run (design.md §5.2), in order.
-const HEADER: [&str; 14] = [
-    "step",
-    "time",
-    "dt",
-    "mass",
-    "mass_rel_change",
-    "local_mass_residual",
-    "rho_min",
-    "rho_max",
-    "div_u_max",
-    "kinetic_energy",
-    "bubble_y",
-    "spike_y",
-    "particles",
-    "wall_s",
-];
+const HEADER: [&str; 14] = pmflow::app::two_phase::TWO_PHASE_COLUMNS;
 
 /// Interface amplitude A(t) and its rate Ȧ(t).
 fn amplitude(t: f64) -> (f64, f64) {
