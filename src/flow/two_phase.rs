@@ -400,7 +400,8 @@ impl TwoPhase {
 
         self.step = step;
         self.time += dt;
-        let div_u_max = max_divergence(&self.mesh, &self.basis, &self.state.velocity);
+        let div_u_max =
+            crate::stokes::diagnostics::divergence_max(&self.mesh, &self.state.velocity);
         let kinetic_energy = self.kinetic_energy();
         let (bubble_y, spike_y) = self.interface_extent();
         Ok(TwoPhaseReport {
@@ -596,27 +597,4 @@ impl TwoPhase {
         let [rl, rh] = self.params.densities;
         -2.0 * integral / ((rh - rl) * width)
     }
-}
-
-/// `max_K max_{x ∈ K} |∇·u_h|` over the quadrature points of a degree-`2k` rule.
-pub fn max_divergence(mesh: &Mesh, basis: &LagrangeTriangle, velocity: &DgField) -> f64 {
-    let tables = CellTables::new(basis, 2 * basis.degree);
-    let n = basis.dim();
-    (0..mesh.num_cells())
-        .into_par_iter()
-        .map(|c| {
-            let g = mesh.cell_geometry(c);
-            let v = velocity.cell(c);
-            let mut m: f64 = 0.0;
-            for q in 0..tables.num_points() {
-                let mut div = 0.0;
-                for i in 0..n {
-                    let grad = g.push_gradient(tables.dphi[q * n + i]);
-                    div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
-                }
-                m = m.max(div.abs());
-            }
-            m
-        })
-        .reduce(|| 0.0, f64::max)
 }

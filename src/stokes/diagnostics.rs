@@ -39,30 +39,57 @@ impl FacetMaximum {
     }
 }
 
+/// Calls `f(weight, ∇·u_h)` at every point of a degree-2k rule of cell `c`.
+fn divergence_at_points(
+    mesh: &Mesh,
+    tables: &CellTables,
+    velocity: &DgField,
+    c: usize,
+    mut f: impl FnMut(f64, f64),
+) {
+    let n = tables.num_basis;
+    let g = mesh.cell_geometry(c);
+    let v = velocity.cell(c);
+    for q in 0..tables.num_points() {
+        let mut div = 0.0;
+        for i in 0..n {
+            let grad = g.push_gradient(tables.dphi[q * n + i]);
+            div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
+        }
+        f(tables.weight(q, g), div);
+    }
+}
+
+fn divergence_tables(velocity: &DgField) -> CellTables {
+    assert_eq!(velocity.components, 2);
+    CellTables::new(&LagrangeTriangle::new(velocity.degree), 2 * velocity.degree)
+}
+
 /// `‖∇·u_h‖_{L²(Ω)}` of a 2-component DG field (exact quadrature).
 pub fn divergence_l2(mesh: &Mesh, velocity: &DgField) -> f64 {
-    assert_eq!(velocity.components, 2);
-    let basis = LagrangeTriangle::new(velocity.degree);
-    let tables = CellTables::new(&basis, 2 * velocity.degree);
-    let n = basis.dim();
+    let tables = divergence_tables(velocity);
     (0..mesh.num_cells())
         .into_par_iter()
         .map(|c| {
-            let g = mesh.cell_geometry(c);
-            let v = velocity.cell(c);
             let mut s = 0.0;
-            for q in 0..tables.num_points() {
-                let mut div = 0.0;
-                for i in 0..n {
-                    let grad = g.push_gradient(tables.dphi[q * n + i]);
-                    div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
-                }
-                s += tables.weight(q, g) * div * div;
-            }
+            divergence_at_points(mesh, &tables, velocity, c, |w, d| s += w * d * d);
             s
         })
         .sum::<f64>()
         .sqrt()
+}
+
+/// `max_K max_x |∇·u_h|` over the points of a degree-2k rule (pointwise divergence monitor).
+pub fn divergence_max(mesh: &Mesh, velocity: &DgField) -> f64 {
+    let tables = divergence_tables(velocity);
+    (0..mesh.num_cells())
+        .into_par_iter()
+        .map(|c| {
+            let mut m: f64 = 0.0;
+            divergence_at_points(mesh, &tables, velocity, c, |_, d| m = m.max(d.abs()));
+            m
+        })
+        .reduce(|| 0.0, f64::max)
 }
 
 /// Sample parameters along a facet: Gauss points of degree `2k + 2`, then the end points.
