@@ -3,9 +3,11 @@
 //! symbolic analysis is reused (design.md §4). No other layer names faer types.
 
 pub mod dense;
+pub mod ordering;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
+pub use ordering::nested_dissection;
 pub use sparse::{
     Constraints, Factorization, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };

@@ -111,6 +111,14 @@ impl ScatterPlan {
     pub fn local_dim(&self) -> usize {
         self.local_dim
     }
+    /// Number of cells.
+    pub fn num_cells(&self) -> usize {
+        self.cell_dofs.len() / self.local_dim
+    }
+    /// The pattern `(col_ptr, row_idx)` (both triangles).
+    pub fn pattern(&self) -> (&[usize], &[usize]) {
+        (&self.col_ptr, &self.row_idx)
+    }
     /// Global dofs of cell `c`.
     #[inline]
     pub fn cell_dofs(&self, c: usize) -> &[u32] {
@@ -333,15 +341,49 @@ pub struct SymmetricSolver {
 }
 
 impl SymmetricSolver {
-    /// Symbolic analysis of the plan's pattern.
+    /// Symbolic analysis of the plan's pattern with the AMD ordering.
     pub fn analyse(plan: &ScatterPlan, kind: Factorization) -> Result<Self, LinalgError> {
-        let symbolic = factorize_symbolic_cholesky(
-            plan.symbolic(),
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        Self::analyse_ordered(plan, kind, None)
+    }
+
+    /// Symbolic analysis with a given elimination order (`order[new] = old`, e.g. from
+    /// [`super::nested_dissection`]); `None` is AMD.
+    pub fn analyse_ordered(
+        plan: &ScatterPlan,
+        kind: Factorization,
+        order: Option<&[usize]>,
+    ) -> Result<Self, LinalgError> {
+        let inverse: Vec<usize>;
+        let ordering = match order {
+            Some(fwd) => {
+                if fwd.len() != plan.num_dofs {
+                    return Err(LinalgError::Factorization(format!(
+                        "ordering of length {} for {} unknowns",
+                        fwd.len(),
+                        plan.num_dofs
+                    )));
+                }
+                let mut inv = vec![usize::MAX; fwd.len()];
+                for (new, &old) in fwd.iter().enumerate() {
+                    if old >= inv.len() || inv[old] != usize::MAX {
+                        return Err(LinalgError::Factorization(
+                            "ordering is not a permutation".into(),
+                        ));
+                    }
+                    inv[old] = new;
+                }
+                inverse = inv;
+                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
+                    fwd,
+                    &inverse,
+                    fwd.len(),
+                ))
+            }
+            None => SymmetricOrdering::Amd,
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, Default::default())
+                .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
         // Sequential faer kernels measured faster than rayon-parallel ones for the condensed
         // systems of this project on 2 cores (the cell loops around them are parallel).
         let par = if plan.num_dofs >= PARALLEL_FACTOR_MIN_DOFS {

@@ -409,6 +409,21 @@ impl Mesh {
     pub fn num_cells(&self) -> usize {
         self.cells.len()
     }
+    /// Centroid of every cell (in cell order).
+    pub fn cell_centroids(&self) -> Vec<[f64; 2]> {
+        self.cells
+            .iter()
+            .map(|cell| {
+                let mut p = [0.0; 2];
+                for &v in cell {
+                    let q = self.vertices[v as usize];
+                    p[0] += q[0] / 3.0;
+                    p[1] += q[1] / 3.0;
+                }
+                p
+            })
+            .collect()
+    }
     /// Affine geometry of cell `c`.
     #[inline]
     pub fn cell_geometry(&self, c: usize) -> &CellGeometry {

@@ -162,8 +162,13 @@ impl PdeProjection {
         let trace = TraceSpace::discontinuous(mesh, k);
         let nfd = trace.dofs_per_cell;
         let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
-        let solver = SymmetricSolver::analyse(&plan, Factorization::Cholesky)
-            .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        let order = Some(crate::linalg::nested_dissection(
+            &plan,
+            &mesh.cell_centroids(),
+        ));
+        let solver =
+            SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, order.as_deref())
+                .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
         let n = basis.dim();
         let mut unit_weights = vec![0.0; nc * n];

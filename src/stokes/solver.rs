@@ -21,7 +21,7 @@ use super::element::{CoefficientDegrees, ElementTables};
 use super::spaces::StokesSpaces;
 use super::{StokesError, StokesInputs, StokesParameters};
 use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
-use crate::linalg::{Factorization, ScatterPlan, SymmetricSolver};
+use crate::linalg::{nested_dissection, Factorization, ScatterPlan, SymmetricSolver};
 use crate::mesh::Mesh;
 use std::sync::Arc;
 use std::time::Instant;
@@ -174,8 +174,13 @@ impl StokesSolver {
         }
         debug_assert_eq!(boundary.constraints.diagonal, 1.0);
         let start = Instant::now();
-        let linear = SymmetricSolver::analyse(&plan, Factorization::Ldlt { signs })
-            .map_err(StokesError::Factorization)?;
+        let order = Some(nested_dissection(&plan, &mesh.cell_centroids()));
+        let linear = SymmetricSolver::analyse_ordered(
+            &plan,
+            Factorization::Ldlt { signs },
+            order.as_deref(),
+        )
+        .map_err(StokesError::Factorization)?;
         let symbolic_seconds = start.elapsed().as_secs_f64();
         let n = plan.num_dofs();
         let pressure_tables = CellTables::new(&spaces.pressure_basis, params.degree - 1);

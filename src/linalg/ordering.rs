@@ -1,0 +1,187 @@
+//! Geometric nested-dissection orderings for the condensed systems (design.md §4).
+//!
+//! Every dof gets a point (the mean centroid of the cells that use it); the dof set is split
+//! recursively at the median of its longer extent, and the dofs of the first half that touch the
+//! second half form the separator, numbered after both halves. On the 2-D meshes of this project
+//! this gives less fill and fewer flops than AMD, and a balanced elimination tree.
+
+use super::ScatterPlan;
+
+/// Parts with at most this many dofs are not split further.
+const LEAF_SIZE: usize = 64;
+/// Cuts tried per split (the gaps between distinct coordinates nearest the median).
+const MAX_CANDIDATES: usize = 12;
+
+/// Elimination order `order[new] = old` by geometric nested dissection of the plan's graph;
+/// `cell_points[c]` is a point of cell `c` (its centroid).
+pub fn nested_dissection(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Vec<usize> {
+    let n = plan.num_dofs();
+    let nd = plan.local_dim();
+    let mut point = vec![[0.0f64; 2]; n];
+    let mut uses = vec![0u32; n];
+    for (c, p) in cell_points.iter().enumerate() {
+        for &d in plan.cell_dofs(c) {
+            let d = d as usize;
+            point[d][0] += p[0];
+            point[d][1] += p[1];
+            uses[d] += 1;
+        }
+    }
+    assert_eq!(
+        cell_points.len() * nd,
+        plan.num_cells() * nd,
+        "one point per cell"
+    );
+    for (p, &u) in point.iter_mut().zip(&uses) {
+        if u > 0 {
+            p[0] /= u as f64;
+            p[1] /= u as f64;
+        }
+    }
+    let (col_ptr, row_idx) = plan.pattern();
+    // farthest reach of an edge of the graph along each axis: bounds the band of a cut
+    let mut reach = [0.0f64; 2];
+    for d in 0..n {
+        for &r in &row_idx[col_ptr[d]..col_ptr[d + 1]] {
+            for (a, ra) in reach.iter_mut().enumerate() {
+                *ra = ra.max((point[r][a] - point[d][a]).abs());
+            }
+        }
+    }
+    let mut label = vec![0u32; n];
+    let mut next_label = 1u32;
+    let mut order = Vec::with_capacity(n);
+    let mut stack = vec![Task::Split((0..n).collect())];
+    // explicit stack: a part is split into [first, second, separator], emitted in that order
+    while let Some(task) = stack.pop() {
+        let mut ids = match task {
+            Task::Emit(ids) => {
+                order.extend_from_slice(&ids);
+                continue;
+            }
+            Task::Split(ids) => ids,
+        };
+        if ids.len() <= LEAF_SIZE {
+            order.extend_from_slice(&ids);
+            continue;
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for &d in &ids {
+            for a in 0..2 {
+                lo[a] = lo[a].min(point[d][a]);
+                hi[a] = hi[a].max(point[d][a]);
+            }
+        }
+        let axis = if hi[0] - lo[0] >= hi[1] - lo[1] { 0 } else { 1 };
+        let eps = 1e-9 * (hi[axis] - lo[axis]).max(f64::MIN_POSITIVE);
+        ids.sort_unstable_by(|&a, &b| point[a][axis].total_cmp(&point[b][axis]).then(a.cmp(&b)));
+        let tag = next_label;
+        next_label += 1;
+        for &d in &ids {
+            label[d] = tag;
+        }
+        let coord = |d: usize| point[d][axis];
+        // candidate cuts: gaps between distinct coordinates near the median
+        let m = ids.len();
+        let mut candidates: Vec<usize> = (m * 7 / 20..=m * 13 / 20)
+            .filter(|&i| i > 0 && coord(ids[i]) - coord(ids[i - 1]) > eps)
+            .collect();
+        candidates.sort_by_key(|&i| i.abs_diff(m / 2));
+        candidates.truncate(MAX_CANDIDATES);
+        // (separator size, cut, separator on the upper side)
+        let mut best: Option<(usize, usize, bool)> = None;
+        let crosses = |d: usize, cut: f64, upper: bool| {
+            row_idx[col_ptr[d]..col_ptr[d + 1]]
+                .iter()
+                .any(|&r| label[r] == tag && ((coord(r) < cut) == upper))
+        };
+        for &i in &candidates {
+            let cut = 0.5 * (coord(ids[i - 1]) + coord(ids[i]));
+            let upper = ids[i..]
+                .iter()
+                .take_while(|&&d| coord(d) <= cut + reach[axis] + eps)
+                .filter(|&&d| crosses(d, cut, true))
+                .count();
+            let lower = ids[..i]
+                .iter()
+                .rev()
+                .take_while(|&&d| coord(d) >= cut - reach[axis] - eps)
+                .filter(|&&d| crosses(d, cut, false))
+                .count();
+            for (size, up) in [(upper, true), (lower, false)] {
+                if best.is_none_or(|b| size < b.0) {
+                    best = Some((size, i, up));
+                }
+            }
+        }
+        let Some((_, i, upper)) = best else {
+            // no gap near the median (all points coincide): keep the part whole
+            order.extend_from_slice(&ids);
+            continue;
+        };
+        let cut = 0.5 * (coord(ids[i - 1]) + coord(ids[i]));
+        let is_separator: Vec<bool> = ids
+            .iter()
+            .enumerate()
+            .map(|(j, &d)| (j >= i) == upper && crosses(d, cut, upper))
+            .collect();
+        let mut first = Vec::with_capacity(i);
+        let mut second = Vec::with_capacity(m - i);
+        let mut separator = Vec::new();
+        for (j, &d) in ids.iter().enumerate() {
+            if is_separator[j] {
+                separator.push(d);
+            } else if j < i {
+                first.push(d);
+            } else {
+                second.push(d);
+            }
+        }
+        stack.push(Task::Emit(separator));
+        stack.push(Task::Split(second));
+        stack.push(Task::Split(first));
+    }
+    debug_assert_eq!(order.len(), n);
+    order
+}
+
+enum Task {
+    Split(Vec<usize>),
+    Emit(Vec<usize>),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::linalg::{Factorization, SymmetricSolver};
+
+    /// Bilinear-element pattern of an `n × n` grid of squares: `(plan, cell centres)`.
+    fn grid(n: usize) -> (ScatterPlan, Vec<[f64; 2]>) {
+        let v = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+        let mut dofs = Vec::new();
+        let mut pts = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                dofs.extend([v(i, j), v(i + 1, j), v(i, j + 1), v(i + 1, j + 1)]);
+                pts.push([i as f64 + 0.5, j as f64 + 0.5]);
+            }
+        }
+        (ScatterPlan::build((n + 1) * (n + 1), 4, &dofs), pts)
+    }
+
+    #[test]
+    fn nested_dissection_is_a_permutation_with_less_fill_than_amd() {
+        let (plan, pts) = grid(120);
+        let order = nested_dissection(&plan, &pts);
+        let mut seen = vec![false; plan.num_dofs()];
+        for &d in &order {
+            assert!(!seen[d]);
+            seen[d] = true;
+        }
+        let amd = SymmetricSolver::analyse(&plan, Factorization::Cholesky).unwrap();
+        let nd =
+            SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, Some(&order)).unwrap();
+        eprintln!("nnz(L): amd {} nd {}", amd.factor_nnz(), nd.factor_nnz());
+        assert!(nd.factor_nnz() < amd.factor_nnz());
+    }
+}
