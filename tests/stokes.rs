@@ -14,8 +14,8 @@ use pmflow::stokes::diagnostics::{
     boundary_normal_leak, divergence_l2, normal_jump_max, pressure_l2_error, velocity_l2_error,
 };
 use pmflow::stokes::{
-    constant_field, manufactured, BackwardEuler, BoundaryConditions, StokesError, StokesInputs,
-    StokesParameters, StokesSolution, StokesSolver, WallCondition,
+    constant_field, manufactured, BackwardEuler, BoundaryConditions, StokesCoefficients,
+    StokesError, StokesInputs, StokesParameters, StokesSolution, StokesSolver, WallCondition,
 };
 
 const ROUND_OFF: f64 = 1e-12;
@@ -463,6 +463,74 @@ fn second_solve_reuses_symbolic_analysis() {
         .zip(&reference.velocity.values)
         .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     assert!(diff <= 1e-12 * scale, "serial vs parallel: {diff:e}");
+}
+
+/// `prepare` (matrix and factorisation from ρ, μ, Δt) then `solve_prepared` (load) is the
+/// same computation as `solve`, bit for bit; a load without its matrix, or with another Δt,
+/// is refused.
+#[test]
+fn prepared_matrix_then_load_equals_one_solve() {
+    let mesh = rectangle(
+        [[0.0, 0.0], [1.0, 2.0]],
+        [6, 12],
+        Diagonal::Crossed,
+        [true, false],
+    )
+    .unwrap();
+    let bcs = BoundaryConditions::no_slip()
+        .with_side(Side::Left, WallCondition::Periodic)
+        .with_side(Side::Right, WallCondition::Periodic);
+    let basis = LagrangeTriangle::new(1);
+    let rho = DgField::interpolate(&mesh, &basis, 1, |x, o| {
+        o[0] = if x[1] > 1.0 + 0.1 * (6.0 * x[0]).cos() {
+            3.0
+        } else {
+            1.0
+        }
+    });
+    let mut mu = rho.clone();
+    mu.values.iter_mut().for_each(|v| *v /= 256.0);
+    let us = DgField::interpolate(&mesh, &basis, 2, |x, o| {
+        o[0] = (3.0 * x[1]).sin();
+        o[1] = 0.2 * x[0];
+    });
+    let inputs = |dt: f64| StokesInputs {
+        density: &rho,
+        viscosity: &mu,
+        time_step: Some(BackwardEuler {
+            dt,
+            previous_velocity: &us,
+        }),
+        gravity: [0.0, -1.0],
+        force: None,
+    };
+    let mut one = StokesSolver::new(&mesh, StokesParameters::new(1), &bcs).unwrap();
+    let reference = one.solve(&mesh, &inputs(1e-3)).unwrap();
+    let mut split = StokesSolver::new(&mesh, StokesParameters::new(1), &bcs).unwrap();
+    assert!(matches!(
+        split.solve_prepared(&mesh, &inputs(1e-3)),
+        Err(StokesError::NotPrepared)
+    ));
+    let coefficients = |dt: f64| StokesCoefficients {
+        density: &rho,
+        viscosity: &mu,
+        dt: Some(dt),
+    };
+    split.prepare(&mesh, &coefficients(2e-3)).unwrap();
+    assert!(matches!(
+        split.solve_prepared(&mesh, &inputs(1e-3)),
+        Err(StokesError::NotPrepared)
+    ));
+    split.prepare(&mesh, &coefficients(1e-3)).unwrap();
+    let out = split.solve_prepared(&mesh, &inputs(1e-3)).unwrap();
+    assert_eq!(out.velocity.values, reference.velocity.values);
+    assert_eq!(out.pressure.values, reference.pressure.values);
+    assert_eq!(out.facet_velocity, reference.facet_velocity);
+    // the prepared matrix is used once
+    assert!(matches!(
+        split.solve_prepared(&mesh, &inputs(1e-3)),
+        Err(StokesError::NotPrepared)
+    ));
 }
 
 #[test]

@@ -1,11 +1,19 @@
-//! The cell loop of the condensed Stokes system (algorithm.md §8.3–§8.4, design.md §4):
+//! The cell loops of the condensed Stokes system (algorithm.md §8.3–§8.4, design.md §4):
 //! element blocks and static condensation in parallel over cells (rayon, per-thread scratch,
 //! one output buffer per cell, no heap allocation per cell), then a serial scatter in cell order
 //! into the fixed pattern, so the assembled values do not depend on the thread count.
+//!
+//! Matrix and load are condensed in separate passes: the matrix depends on `ρ`, `μ`, `Δt` only,
+//! so it can be assembled and factorised before the load (which needs `u*`) is known.
 
 use super::bc::BoundaryData;
-use super::condense::{back_substitute, back_substitution_len, condense_cell, CondensationScratch};
-use super::element::{cell_blocks, CellData, ElementTables, KernelParameters, StokesBlocks};
+use super::condense::{
+    back_substitute, back_substitution_len, condense_cell, condense_load, record_len,
+    CondensationScratch,
+};
+use super::element::{
+    cell_load, cell_matrix_blocks, CellData, ElementTables, KernelParameters, StokesBlocks,
+};
 use super::spaces::StokesSpaces;
 use super::{StokesError, StokesInputs, StokesParameters};
 use crate::fem::DgField;
@@ -45,13 +53,63 @@ struct Scratch {
     condensation: CondensationScratch,
 }
 
-/// Computes `S_K`, `s_K` and the back-substitution record of every cell into `buffers`
-/// (resized on first use only).
+/// The per-cell data of the element kernels.
+fn cell_data<'a>(
+    mesh: &'a Mesh,
+    spaces: &StokesSpaces,
+    boundary: &BoundaryData,
+    inputs: &StokesInputs<'a>,
+    c: usize,
+    with_load: bool,
+) -> CellData<'a> {
+    let k = spaces.degree;
+    let mut velocity_nodes = [[0; 4]; 3];
+    let mut pressure_nodes = [[0; 4]; 3];
+    let mut free_slip = [false; 3];
+    for j in 0..3 {
+        for r in 0..=k {
+            velocity_nodes[j][r] = spaces.facet_velocity.facet_node(c, j, r);
+            pressure_nodes[j][r] = spaces.facet_pressure.facet_node(c, j, r);
+        }
+        free_slip[j] = boundary.free_slip_facets[mesh.cell_facets[c][j] as usize];
+    }
+    CellData {
+        geometry: mesh.cell_geometry(c),
+        facets: mesh.facet_geometry(c),
+        velocity_nodes,
+        pressure_nodes,
+        free_slip,
+        density: inputs.density.cell(c),
+        viscosity: inputs.viscosity.cell(c),
+        previous_velocity: if with_load {
+            inputs.time_step.map(|t| t.previous_velocity.cell(c))
+        } else {
+            None
+        },
+    }
+}
+
+fn kernel_parameters<'a>(
+    params: &StokesParameters,
+    inputs: &StokesInputs<'a>,
+) -> KernelParameters<'a> {
+    KernelParameters {
+        alpha: params.penalty,
+        free_slip_penalty: params.free_slip_penalty,
+        dt: inputs.time_step.map(|t| t.dt),
+        gravity: inputs.gravity,
+        force: inputs.force,
+    }
+}
+
+/// Computes the condensed matrix `S_K` and the matrix part (`Y`, `Z`) of the back-substitution
+/// record of every cell into `buffers` (resized on first use only). Uses `ρ`, `μ` and `Δt` of
+/// `inputs` only.
 ///
 /// # Errors
 /// [`StokesError::LocalSolve`] with the cell whose local block is singular, or
 /// [`StokesError::NonFinite`] for a non-finite condensed block.
-pub fn condense_cells(
+pub fn condense_matrices(
     mesh: &Mesh,
     spaces: &StokesSpaces,
     tables: &ElementTables,
@@ -67,19 +125,10 @@ pub fn condense_cells(
     buffers.condensed.resize(nc * nf * nf, 0.0);
     buffers.condensed_rhs.resize(nc * nf, 0.0);
     buffers.back.resize(nc * nb, 0.0);
-    let kernel = KernelParameters {
-        alpha: params.penalty,
-        free_slip_penalty: params.free_slip_penalty,
-        dt: inputs.time_step.map(|t| t.dt),
-        gravity: inputs.gravity,
-        force: inputs.force,
-    };
-    let k = spaces.degree;
-    let previous = inputs.time_step.map(|t| t.previous_velocity);
+    let kernel = kernel_parameters(params, inputs);
     buffers
         .condensed
         .par_chunks_mut(nf * nf)
-        .zip(buffers.condensed_rhs.par_chunks_mut(nf))
         .zip(buffers.back.par_chunks_mut(nb))
         .enumerate()
         .with_min_len(MIN_CELLS_PER_TASK)
@@ -88,31 +137,12 @@ pub fn condense_cells(
                 blocks: template.clone(),
                 condensation: CondensationScratch::default(),
             },
-            |s, (c, ((sk, rk), bk))| {
-                let mut velocity_nodes = [[0; 4]; 3];
-                let mut pressure_nodes = [[0; 4]; 3];
-                let mut free_slip = [false; 3];
-                for j in 0..3 {
-                    for r in 0..=k {
-                        velocity_nodes[j][r] = spaces.facet_velocity.facet_node(c, j, r);
-                        pressure_nodes[j][r] = spaces.facet_pressure.facet_node(c, j, r);
-                    }
-                    free_slip[j] = boundary.free_slip_facets[mesh.cell_facets[c][j] as usize];
-                }
-                let cell = CellData {
-                    geometry: mesh.cell_geometry(c),
-                    facets: mesh.facet_geometry(c),
-                    velocity_nodes,
-                    pressure_nodes,
-                    free_slip,
-                    density: inputs.density.cell(c),
-                    viscosity: inputs.viscosity.cell(c),
-                    previous_velocity: previous.map(|u| u.cell(c)),
-                };
-                cell_blocks(tables, &cell, &kernel, &mut s.blocks);
-                condense_cell(&s.blocks, &mut s.condensation, sk, rk, bk)
+            |s, (c, (sk, bk))| {
+                let cell = cell_data(mesh, spaces, boundary, inputs, c, false);
+                cell_matrix_blocks(tables, &cell, &kernel, &mut s.blocks);
+                condense_cell(&s.blocks, &mut s.condensation, sk, bk)
                     .map_err(|source| StokesError::LocalSolve { cell: c, source })?;
-                if !rk.iter().chain(sk.iter()).all(|v| v.is_finite()) {
+                if !sk.iter().all(|v| v.is_finite()) {
                     return Err(StokesError::NonFinite {
                         cell: c,
                         what: "condensed block",
@@ -123,17 +153,73 @@ pub fn condense_cells(
         )
 }
 
-/// Scatters the condensed cell blocks into `values` / `rhs` (zeroed here) with symmetric
+/// Computes the load `Q_S` of every cell and condenses it (`s_K`, and `A_S⁻¹ Q_S` in the
+/// back-substitution record) with the records of [`condense_matrices`].
+///
+/// # Errors
+/// [`StokesError::NonFinite`] for a non-finite condensed load.
+pub fn condense_loads(
+    mesh: &Mesh,
+    spaces: &StokesSpaces,
+    tables: &ElementTables,
+    boundary: &BoundaryData,
+    params: &StokesParameters,
+    inputs: &StokesInputs,
+    buffers: &mut CellBuffers,
+) -> Result<(), StokesError> {
+    let template = StokesBlocks::new(spaces);
+    let (nu, nl, nf) = (template.nu, template.nu + template.np, template.nf);
+    let nb = back_substitution_len(&template);
+    let kernel = kernel_parameters(params, inputs);
+    buffers
+        .condensed_rhs
+        .par_chunks_mut(nf)
+        .zip(buffers.back.par_chunks_mut(nb))
+        .enumerate()
+        .with_min_len(MIN_CELLS_PER_TASK)
+        .try_for_each_init(
+            || vec![0.0; nu],
+            |q, (c, (rk, bk))| {
+                let cell = cell_data(mesh, spaces, boundary, inputs, c, true);
+                cell_load(tables, &cell, &kernel, q);
+                condense_load(bk, nl, nf, q, rk);
+                if !rk.iter().all(|v| v.is_finite()) {
+                    return Err(StokesError::NonFinite {
+                        cell: c,
+                        what: "condensed load",
+                    });
+                }
+                Ok(())
+            },
+        )
+}
+
+/// Scatters the condensed cell matrices into `values` (zeroed here) with symmetric
 /// elimination of the constrained dofs, serially in cell order.
-pub fn scatter(
+pub fn scatter_matrix(
     plan: &ScatterPlan,
     buffers: &CellBuffers,
     boundary: &BoundaryData,
     values: &mut [f64],
-    rhs: &mut [f64],
 ) {
     let nf = plan.local_dim();
     values.iter_mut().for_each(|v| *v = 0.0);
+    let cons = Some(&boundary.constraints);
+    for (c, sk) in buffers.condensed.chunks_exact(nf * nf).enumerate() {
+        plan.add_cell_matrix(c, sk, cons, values);
+    }
+    plan.finish_constraints_matrix(&boundary.constraints, values);
+}
+
+/// Scatters the condensed loads into `rhs` (zeroed here), moving the constrained columns of
+/// the cell matrices to the right side, serially in cell order.
+pub fn scatter_loads(
+    plan: &ScatterPlan,
+    buffers: &CellBuffers,
+    boundary: &BoundaryData,
+    rhs: &mut [f64],
+) {
+    let nf = plan.local_dim();
     rhs.iter_mut().for_each(|v| *v = 0.0);
     let cons = Some(&boundary.constraints);
     for (c, (sk, rk)) in buffers
@@ -142,9 +228,9 @@ pub fn scatter(
         .zip(buffers.condensed_rhs.chunks_exact(nf))
         .enumerate()
     {
-        plan.add_cell(c, sk, rk, cons, values, rhs);
+        plan.add_cell_rhs(c, sk, rk, cons, rhs);
     }
-    plan.finish_constraints(&boundary.constraints, values, rhs);
+    plan.finish_constraints_rhs(&boundary.constraints, rhs);
 }
 
 /// Back substitution `X_K = A_S⁻¹(Q_S − G_S X̄_K)` of every cell (parallel) from the condensed
@@ -161,7 +247,7 @@ pub fn back_substitute_cells(
     let np = spaces.cell_pressure_dim();
     let nl = nu + np;
     let nf = spaces.condensed_local_dim();
-    let nb = nl * nf + nl;
+    let nb = record_len(nl, nu, nf);
     velocity
         .values
         .par_chunks_mut(nu)
@@ -174,7 +260,7 @@ pub fn back_substitute_cells(
                 for (x, &d) in xf.iter_mut().zip(plan.cell_dofs(c)) {
                     *x = facet[d as usize];
                 }
-                back_substitute(&buffers.back[c * nb..(c + 1) * nb], nl, nf, xf, xl);
+                back_substitute(&buffers.back[c * nb..(c + 1) * nb], nl, nu, xf, xl);
                 u.copy_from_slice(&xl[..nu]);
                 p.copy_from_slice(&xl[nu..]);
             },

@@ -23,16 +23,22 @@ pub struct CondensationScratch {
     column: Vec<f64>,
 }
 
-/// Length of the per-cell back-substitution record: `A_S⁻¹ G_S` (`n_l × n_f`, row-major)
-/// followed by `A_S⁻¹ Q_S` (`n_l`), with `n_l = n_u + n_p`.
+/// Length of the per-cell back-substitution record: `Y = A_S⁻¹ G_S` (`n_l × n_f`, row-major),
+/// then `Z = A_S⁻¹[:, :n_u]` (`n_l × n_u`, row-major: `A_S⁻¹` applied to velocity-only
+/// vectors), then `y = A_S⁻¹ Q_S = Z q` (`n_l`), with `n_l = n_u + n_p`.
 pub fn back_substitution_len(blocks: &StokesBlocks) -> usize {
-    let nl = blocks.nu + blocks.np;
-    nl * blocks.nf + nl
+    record_len(blocks.nu + blocks.np, blocks.nu, blocks.nf)
 }
 
-/// Condenses one cell: `condensed` (`n_f × n_f`, row-major, symmetrised) `= S_K`,
-/// `condensed_rhs` (`n_f`) `= s_K`, and `back` (see [`back_substitution_len`]) keeps what the
-/// back substitution needs. Allocates nothing once `scratch` has been used for this size.
+/// [`back_substitution_len`] from the sizes `n_l`, `n_u`, `n_f`.
+pub fn record_len(nl: usize, nu: usize, nf: usize) -> usize {
+    nl * nf + nl * nu + nl
+}
+
+/// Condenses the matrix of one cell: `condensed` (`n_f × n_f`, row-major, symmetrised)
+/// `= S_K`, and `Y`, `Z` of the back-substitution record `back` (see
+/// [`back_substitution_len`]). The load is condensed later by [`condense_load`]. Allocates
+/// nothing once `scratch` has been used for this size.
 ///
 /// # Errors
 /// The dense factorisation error if `A_uu` is not SPD or `B_up` is rank deficient.
@@ -40,7 +46,6 @@ pub fn condense_cell(
     blocks: &StokesBlocks,
     scratch: &mut CondensationScratch,
     condensed: &mut [f64],
-    condensed_rhs: &mut [f64],
     back: &mut [f64],
 ) -> Result<(), LinalgError> {
     let (nu, np, nf) = (blocks.nu, blocks.np, blocks.nf);
@@ -49,7 +54,8 @@ pub fn condense_cell(
         .saddle
         .factor(&blocks.a, &blocks.b, nu, np, LOCAL_PIVOT_TOLERANCE)?;
     scratch.column.resize(nl, 0.0);
-    let (y_mat, y_rhs) = back.split_at_mut(nl * nf);
+    let (y_mat, rest) = back.split_at_mut(nl * nf);
+    let z_mat = &mut rest[..nl * nu];
     // Y = A_S⁻¹ G_S, column by column (pressure rows of G_S are zero)
     for col in 0..nf {
         for i in 0..nu {
@@ -61,11 +67,16 @@ pub fn condense_cell(
             y_mat[i * nf + col] = scratch.column[i];
         }
     }
-    // y = A_S⁻¹ Q_S
-    y_rhs[..nu].copy_from_slice(&blocks.q);
-    y_rhs[nu..].iter_mut().for_each(|v| *v = 0.0);
-    scratch.saddle.solve_in_place(y_rhs);
-    // S = B_S − G_Sᵀ Y (only velocity rows of G_S are nonzero), s = −G_Sᵀ y
+    // Z = A_S⁻¹ [I; 0]
+    for col in 0..nu {
+        scratch.column.iter_mut().for_each(|v| *v = 0.0);
+        scratch.column[col] = 1.0;
+        scratch.saddle.solve_in_place(&mut scratch.column);
+        for i in 0..nl {
+            z_mat[i * nu + col] = scratch.column[i];
+        }
+    }
+    // S = B_S − G_Sᵀ Y (only velocity rows of G_S are nonzero)
     for r in 0..nf {
         for s in 0..nf {
             let mut v = blocks.bf[r * nf + s];
@@ -74,11 +85,6 @@ pub fn condense_cell(
             }
             condensed[r * nf + s] = v;
         }
-        let mut v = 0.0;
-        for i in 0..nu {
-            v -= blocks.g[i * nf + r] * y_rhs[i];
-        }
-        condensed_rhs[r] = v;
     }
     for r in 0..nf {
         for s in r + 1..nf {
@@ -90,10 +96,33 @@ pub fn condense_cell(
     Ok(())
 }
 
+/// Condenses the load of one cell from its record: `y = Z q` (stored in `back`) and
+/// `condensed_rhs = s_K = −G_Sᵀ A_S⁻¹ Q_S = −Yᵀ Q_S` (`n_f`; `A_S` is symmetric), where `q`
+/// holds the velocity rows of `Q_S`.
+pub fn condense_load(back: &mut [f64], nl: usize, nf: usize, q: &[f64], condensed_rhs: &mut [f64]) {
+    let nu = q.len();
+    let (y_mat, rest) = back.split_at_mut(nl * nf);
+    let (z_mat, y_rhs) = rest.split_at_mut(nl * nu);
+    for i in 0..nl {
+        let row = &z_mat[i * nu..(i + 1) * nu];
+        y_rhs[i] = row.iter().zip(q).map(|(a, b)| a * b).sum();
+    }
+    condensed_rhs.iter_mut().for_each(|v| *v = 0.0);
+    for (i, &qi) in q.iter().enumerate() {
+        let row = &y_mat[i * nf..(i + 1) * nf];
+        for (s, &y) in condensed_rhs.iter_mut().zip(row) {
+            *s -= y * qi;
+        }
+    }
+}
+
 /// Back substitution `X_K = A_S⁻¹ Q_S − (A_S⁻¹ G_S) X̄_K` into `local` (`n_l`), from the record
-/// written by [`condense_cell`] and the cell's facet unknowns `facet` (`n_f`).
-pub fn back_substitute(back: &[f64], nl: usize, nf: usize, facet: &[f64], local: &mut [f64]) {
-    let (y_mat, y_rhs) = back.split_at(nl * nf);
+/// written by [`condense_cell`] and [`condense_load`] (with `n_u` velocity unknowns) and the
+/// cell's facet unknowns `facet` (`n_f`).
+pub fn back_substitute(back: &[f64], nl: usize, nu: usize, facet: &[f64], local: &mut [f64]) {
+    let nf = facet.len();
+    let y_mat = &back[..nl * nf];
+    let y_rhs = &back[nl * nf + nl * nu..nl * nf + nl * nu + nl];
     for i in 0..nl {
         let row = &y_mat[i * nf..(i + 1) * nf];
         local[i] = y_rhs[i] - row.iter().zip(facet).map(|(a, b)| a * b).sum::<f64>();
@@ -140,7 +169,8 @@ mod tests {
         let mut sc = vec![0.0; nf * nf];
         let mut sr = vec![0.0; nf];
         let mut back = vec![0.0; back_substitution_len(&b)];
-        condense_cell(&b, &mut scratch, &mut sc, &mut sr, &mut back).unwrap();
+        condense_cell(&b, &mut scratch, &mut sc, &mut back).unwrap();
+        condense_load(&mut back, nl, nf, &b.q, &mut sr);
         // solve the small condensed system densely (nalgebra)
         let s = nalgebra::DMatrix::from_row_slice(nf, nf, &sc);
         let xbar = s
@@ -148,7 +178,7 @@ mod tests {
             .solve(&nalgebra::DVector::from_column_slice(&sr))
             .unwrap();
         let mut x = vec![0.0; nl];
-        back_substitute(&back, nl, nf, xbar.as_slice(), &mut x);
+        back_substitute(&back, nl, nu, xbar.as_slice(), &mut x);
         // full matrix
         let nt = nl + nf;
         let mut k = nalgebra::DMatrix::zeros(nt, nt);

@@ -217,11 +217,67 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Computes all blocks of §8.3 for one cell into `blocks` (overwritten). Allocates nothing.
+/// Computes all blocks of §8.3 for one cell into `blocks` (overwritten): the matrix blocks
+/// ([`cell_matrix_blocks`]) and the load `Q_S` ([`cell_load`]). Allocates nothing.
 ///
 /// # Panics
 /// If `blocks` was sized for other spaces than `tables` (a bug, not a data error).
 pub fn cell_blocks(
+    tables: &ElementTables,
+    cell: &CellData,
+    params: &KernelParameters,
+    blocks: &mut StokesBlocks,
+) {
+    cell_matrix_blocks(tables, cell, params, blocks);
+    cell_load(tables, cell, params, &mut blocks.q);
+}
+
+/// The velocity rows of the load `Q_S = ∫_K (ρ g + f + ρ u*/Δt)·w` of one cell into `q`
+/// (`n_u`, overwritten). Allocates nothing.
+pub fn cell_load(
+    tables: &ElementTables,
+    cell: &CellData,
+    params: &KernelParameters,
+    q: &mut [f64],
+) {
+    let n = tables.velocity.num_basis;
+    assert_eq!(q.len(), 2 * n);
+    q.iter_mut().for_each(|v| *v = 0.0);
+    let geo = cell.geometry;
+    for qp in 0..tables.velocity.num_points() {
+        let w = tables.velocity.weight(qp, geo);
+        let phi = tables.velocity.phi_at(qp);
+        let rho = dot(tables.density.phi_at(qp), cell.density);
+        let mut f = [rho * params.gravity[0], rho * params.gravity[1]];
+        if let Some(force) = params.force {
+            let extra = force(geo.to_physical(tables.velocity.rule.points[qp]));
+            f[0] += extra[0];
+            f[1] += extra[1];
+        }
+        if let (Some(dt), Some(us), Some(t)) = (
+            params.dt,
+            cell.previous_velocity,
+            tables.previous_velocity.as_ref(),
+        ) {
+            let chi = t.phi_at(qp);
+            for (l, x) in chi.iter().enumerate() {
+                f[0] += rho * x * us[2 * l] / dt;
+                f[1] += rho * x * us[2 * l + 1] / dt;
+            }
+        }
+        for i in 0..n {
+            q[2 * i] += w * phi[i] * f[0];
+            q[2 * i + 1] += w * phi[i] * f[1];
+        }
+    }
+}
+
+/// The matrix blocks `A_uu`, `B_up`, `G_S`, `B_S` of §8.3 for one cell into `blocks`
+/// (overwritten; `blocks.q` is left zero). They depend on `ρ`, `μ` and `Δt` only.
+///
+/// # Panics
+/// If `blocks` was sized for other spaces than `tables` (a bug, not a data error).
+pub fn cell_matrix_blocks(
     tables: &ElementTables,
     cell: &CellData,
     params: &KernelParameters,
@@ -266,28 +322,6 @@ pub fn cell_blocks(
                     blocks.b[(2 * i + c) * np + l] -= w * psi[l] * grad[i][c];
                 }
             }
-        }
-        // right side: ρ g + f + ρ u*/Δt
-        let mut f = [rho * params.gravity[0], rho * params.gravity[1]];
-        if let Some(force) = params.force {
-            let extra = force(geo.to_physical(tables.velocity.rule.points[q]));
-            f[0] += extra[0];
-            f[1] += extra[1];
-        }
-        if let (Some(dt), Some(us), Some(t)) = (
-            params.dt,
-            cell.previous_velocity,
-            tables.previous_velocity.as_ref(),
-        ) {
-            let chi = t.phi_at(q);
-            for (l, x) in chi.iter().enumerate() {
-                f[0] += rho * x * us[2 * l] / dt;
-                f[1] += rho * x * us[2 * l + 1] / dt;
-            }
-        }
-        for i in 0..n {
-            blocks.q[2 * i] += w * phi[i] * f[0];
-            blocks.q[2 * i + 1] += w * phi[i] * f[1];
         }
     }
 

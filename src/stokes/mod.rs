@@ -87,6 +87,8 @@ pub struct StokesParameters {
     /// Reuse the previous numeric factorisation as preconditioner of a stationary iteration
     /// (refactorising when it contracts too slowly), or factorise every solve (`None`).
     pub reuse: Option<crate::linalg::ReusePolicy>,
+    /// Fill-reducing ordering of the condensed system (nested dissection).
+    pub ordering: crate::linalg::Ordering,
 }
 
 impl StokesParameters {
@@ -104,6 +106,7 @@ impl StokesParameters {
             refinement_threshold: 1e-12,
             residual_tolerance: 1e-10,
             reuse: None,
+            ordering: crate::linalg::Ordering::NestedDissection,
         }
     }
     /// Same, with the given facet velocity space.
@@ -125,6 +128,17 @@ pub struct BackwardEuler<'a> {
 
 /// Extra body force `f(x)` per unit volume (not multiplied by ρ).
 pub type BodyForce<'a> = &'a (dyn Fn([f64; 2]) -> [f64; 2] + Sync);
+
+/// The coefficients the condensed Stokes matrix depends on ([`StokesSolver::prepare`]).
+#[derive(Clone, Copy)]
+pub struct StokesCoefficients<'a> {
+    /// Density `ρ` (scalar DG field, any degree ≤ 3).
+    pub density: &'a DgField,
+    /// Dynamic viscosity `μ` (scalar DG field, any degree ≤ 3).
+    pub viscosity: &'a DgField,
+    /// `Some(Δt)`: Backward-Euler step; `None`: steady Stokes.
+    pub dt: Option<f64>,
+}
 
 /// Inputs of one Stokes solve (algorithm.md §8.1).
 #[derive(Clone, Copy)]
@@ -214,6 +228,9 @@ pub enum StokesError {
     /// The sparse factorisation of the condensed system failed.
     #[error("condensed Stokes factorisation failed: {0}")]
     Factorization(LinalgError),
+    /// `solve_prepared` without a matching `prepare` (same `Δt` and coefficient degrees).
+    #[error("Stokes solve without a matching prepare() of its matrix")]
+    NotPrepared,
     /// The condensed solve is not accurate (relative residual above tolerance).
     #[error("condensed Stokes solve inaccurate: relative residual {residual:e} > {tolerance:e}")]
     Inaccurate {

@@ -15,13 +15,16 @@
 //! [`StokesParameters::residual_tolerance`](super::StokesParameters) and is reported as
 //! [`StokesError::Inaccurate`] rather than returned silently.
 
-use super::assemble::{back_substitute_cells, condense_cells, scatter, CellBuffers};
+use super::assemble::{
+    back_substitute_cells, condense_loads, condense_matrices, scatter_loads, scatter_matrix,
+    CellBuffers,
+};
 use super::bc::{BoundaryConditions, BoundaryData};
 use super::element::{CoefficientDegrees, ElementTables};
 use super::spaces::StokesSpaces;
-use super::{StokesError, StokesInputs, StokesParameters};
+use super::{BackwardEuler, StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
-use crate::linalg::{nested_dissection, Factorization, ScatterPlan, SymmetricSolver};
+use crate::linalg::{Factorization, ScatterPlan, SymmetricSolver};
 use crate::mesh::Mesh;
 use std::sync::Arc;
 use std::time::Instant;
@@ -95,6 +98,18 @@ pub struct StokesSolver {
     work: Vec<f64>,
     factorisations: usize,
     symbolic_seconds: f64,
+    prepared: Option<Prepared>,
+}
+
+/// What [`StokesSolver::prepare`] did, for the check and statistics of the solve after it.
+#[derive(Clone, Copy, Debug)]
+struct Prepared {
+    dt: Option<f64>,
+    density_degree: usize,
+    viscosity_degree: usize,
+    condensation_seconds: f64,
+    scatter_seconds: f64,
+    factorisation_seconds: f64,
 }
 
 fn mesh_summary(mesh: &Mesh) -> String {
@@ -174,11 +189,11 @@ impl StokesSolver {
         }
         debug_assert_eq!(boundary.constraints.diagonal, 1.0);
         let start = Instant::now();
-        let order = Some(nested_dissection(&plan, &mesh.cell_centroids()));
-        let linear = SymmetricSolver::analyse_ordered(
+        let linear = SymmetricSolver::analyse_with(
             &plan,
             Factorization::Ldlt { signs },
-            order.as_deref(),
+            params.ordering,
+            &mesh.cell_centroids(),
         )
         .map_err(StokesError::Factorization)?;
         let symbolic_seconds = start.elapsed().as_secs_f64();
@@ -201,6 +216,7 @@ impl StokesSolver {
             buffers,
             factorisations: 0,
             symbolic_seconds,
+            prepared: None,
         })
     }
 
@@ -230,16 +246,9 @@ impl StokesSolver {
         self.boundary.set_velocity(&self.spaces, g);
     }
 
-    /// Fresh numeric factorisation, direct solve and conditional refinement:
-    /// `(x, factorisation s, solve s, relative residual, refinement steps)`.
-    fn factor_and_solve(&mut self) -> Result<(Vec<f64>, f64, f64, f64, usize), StokesError> {
-        let start = Instant::now();
-        self.linear
-            .factor(&self.values)
-            .map_err(StokesError::Factorization)?;
-        self.factorisations += 1;
-        let factorisation_seconds = start.elapsed().as_secs_f64();
-
+    /// Direct solve with the current factorisation and conditional refinement:
+    /// `(x, solve s, relative residual, refinement steps)`.
+    fn direct_solve(&mut self) -> (Vec<f64>, f64, f64, usize) {
         let start = Instant::now();
         let n = self.plan.num_dofs();
         let mut x = self.rhs.clone();
@@ -271,17 +280,119 @@ impl StokesSolver {
             relative_residual = relative(residual(&x, r, ax));
             refinement_steps += 1;
         }
-        let solve_seconds = start.elapsed().as_secs_f64();
-        Ok((
+        (
             x,
-            factorisation_seconds,
-            solve_seconds,
+            start.elapsed().as_secs_f64(),
             relative_residual,
             refinement_steps,
-        ))
+        )
     }
 
-    /// One Stokes solve (algorithm.md §8.1–§8.5) with the given coefficients and forcing.
+    fn check_mesh(&self, mesh: &Mesh) -> Result<(), StokesError> {
+        let summary = mesh_summary(mesh);
+        if summary != self.mesh_summary {
+            return Err(StokesError::MeshMismatch {
+                expected: self.mesh_summary.clone(),
+                found: summary,
+            });
+        }
+        Ok(())
+    }
+
+    /// Element tables for these coefficient degrees (rebuilt only when they change).
+    fn ensure_tables(&mut self, degrees: CoefficientDegrees) {
+        if self.tables.as_ref().map(|t| t.coefficients) != Some(degrees) {
+            self.tables = Some(ElementTables::new(
+                self.spaces.degree,
+                degrees,
+                self.params.force_quadrature_degree,
+            ));
+        }
+    }
+
+    /// First half of a solve: assembles, condenses and (without reuse) factorises the
+    /// condensed matrix, which depends on `ρ`, `μ` and `Δt` only. [`StokesSolver::solve_prepared`]
+    /// then needs only the load; [`StokesSolver::solve`] does both.
+    ///
+    /// # Errors
+    /// Mesh or field mismatches, non-finite data, a singular local block (with its cell) or a
+    /// failed factorisation.
+    pub fn prepare(
+        &mut self,
+        mesh: &Mesh,
+        coefficients: &StokesCoefficients,
+    ) -> Result<(), StokesError> {
+        self.prepared = None;
+        self.check_mesh(mesh)?;
+        let nc = mesh.num_cells();
+        check_field(coefficients.density, "density", 1, nc)?;
+        check_field(coefficients.viscosity, "viscosity", 1, nc)?;
+        if let Some(dt) = coefficients.dt {
+            if !(dt > 0.0 && dt.is_finite()) {
+                return Err(StokesError::InvalidParameter {
+                    name: "dt",
+                    value: dt,
+                    expected: "a finite Δt > 0",
+                });
+            }
+        }
+        let k = self.spaces.degree;
+        // the load of a time step is usually a P_k velocity; other degrees rebuild the tables
+        // for the load only (the matrix integrals are exact for any of them)
+        self.ensure_tables(CoefficientDegrees {
+            density: coefficients.density.degree,
+            viscosity: coefficients.viscosity.degree,
+            previous_velocity: coefficients.dt.map(|_| k),
+            force: false,
+        });
+        let tables = self.tables.as_ref().expect("tables built above");
+        let zero_u = DgField::zeros(0, k, 2);
+        let inputs = StokesInputs {
+            density: coefficients.density,
+            viscosity: coefficients.viscosity,
+            time_step: coefficients.dt.map(|dt| BackwardEuler {
+                dt,
+                previous_velocity: &zero_u,
+            }),
+            gravity: [0.0; 2],
+            force: None,
+        };
+        let start = Instant::now();
+        condense_matrices(
+            mesh,
+            &self.spaces,
+            tables,
+            &self.boundary,
+            &self.params,
+            &inputs,
+            &mut self.buffers,
+        )?;
+        let condensation_seconds = start.elapsed().as_secs_f64();
+        let start = Instant::now();
+        scatter_matrix(&self.plan, &self.buffers, &self.boundary, &mut self.values);
+        let scatter_seconds = start.elapsed().as_secs_f64();
+        let mut factorisation_seconds = 0.0;
+        if self.params.reuse.is_none() {
+            let start = Instant::now();
+            self.linear
+                .factor(&self.values)
+                .map_err(StokesError::Factorization)?;
+            self.factorisations += 1;
+            factorisation_seconds = start.elapsed().as_secs_f64();
+        }
+        self.prepared = Some(Prepared {
+            dt: coefficients.dt,
+            density_degree: coefficients.density.degree,
+            viscosity_degree: coefficients.viscosity.degree,
+            condensation_seconds,
+            scatter_seconds,
+            factorisation_seconds,
+        });
+        Ok(())
+    }
+
+    /// One Stokes solve (algorithm.md §8.1–§8.5) with the given coefficients and forcing:
+    /// [`StokesSolver::prepare`] then [`StokesSolver::solve_prepared`].
     ///
     /// # Errors
     /// Mesh or field mismatches, non-finite data, a singular local block (with its cell), a
@@ -291,45 +402,52 @@ impl StokesSolver {
         mesh: &Mesh,
         inputs: &StokesInputs,
     ) -> Result<StokesSolution, StokesError> {
-        let summary = mesh_summary(mesh);
-        if summary != self.mesh_summary {
-            return Err(StokesError::MeshMismatch {
-                expected: self.mesh_summary.clone(),
-                found: summary,
-            });
-        }
+        self.prepare(
+            mesh,
+            &StokesCoefficients {
+                density: inputs.density,
+                viscosity: inputs.viscosity,
+                dt: inputs.time_step.map(|t| t.dt),
+            },
+        )?;
+        self.solve_prepared(mesh, inputs)
+    }
+
+    /// Second half of a solve: the load of `inputs` (whose `ρ`, `μ` and `Δt` must be those given
+    /// to the preceding [`StokesSolver::prepare`]), the condensed solve and back substitution.
+    ///
+    /// # Errors
+    /// No preceding `prepare` (or one with another `Δt` or coefficient degrees), mesh or field
+    /// mismatches, non-finite data, a failed factorisation, or a condensed residual above
+    /// `residual_tolerance`.
+    pub fn solve_prepared(
+        &mut self,
+        mesh: &Mesh,
+        inputs: &StokesInputs,
+    ) -> Result<StokesSolution, StokesError> {
+        self.check_mesh(mesh)?;
         let nc = mesh.num_cells();
         check_field(inputs.density, "density", 1, nc)?;
-        check_field(inputs.viscosity, "viscosity", 1, nc)?;
         if let Some(ts) = inputs.time_step {
-            if !(ts.dt > 0.0 && ts.dt.is_finite()) {
-                return Err(StokesError::InvalidParameter {
-                    name: "dt",
-                    value: ts.dt,
-                    expected: "a finite Δt > 0",
-                });
-            }
             check_field(ts.previous_velocity, "previous_velocity", 2, nc)?;
         }
-        let degrees = CoefficientDegrees {
+        let prepared = self.prepared.take().filter(|p| {
+            p.dt == inputs.time_step.map(|t| t.dt)
+                && p.density_degree == inputs.density.degree
+                && p.viscosity_degree == inputs.viscosity.degree
+        });
+        let Some(prepared) = prepared else {
+            return Err(StokesError::NotPrepared);
+        };
+        self.ensure_tables(CoefficientDegrees {
             density: inputs.density.degree,
             viscosity: inputs.viscosity.degree,
             previous_velocity: inputs.time_step.map(|t| t.previous_velocity.degree),
             force: inputs.force.is_some(),
-        };
-        let k = self.spaces.degree;
-        if self.tables.as_ref().map(|t| t.coefficients) != Some(degrees) {
-            self.tables = Some(ElementTables::new(
-                k,
-                degrees,
-                self.params.force_quadrature_degree,
-            ));
-        }
+        });
         let tables = self.tables.as_ref().expect("tables built above");
-
-        // assembly: parallel blocks + condensation, serial scatter
         let start = Instant::now();
-        condense_cells(
+        condense_loads(
             mesh,
             &self.spaces,
             tables,
@@ -338,16 +456,10 @@ impl StokesSolver {
             inputs,
             &mut self.buffers,
         )?;
-        let condensation_seconds = start.elapsed().as_secs_f64();
+        let condensation_seconds = prepared.condensation_seconds + start.elapsed().as_secs_f64();
         let start = Instant::now();
-        scatter(
-            &self.plan,
-            &self.buffers,
-            &self.boundary,
-            &mut self.values,
-            &mut self.rhs,
-        );
-        let scatter_seconds = start.elapsed().as_secs_f64();
+        scatter_loads(&self.plan, &self.buffers, &self.boundary, &mut self.rhs);
+        let scatter_seconds = prepared.scatter_seconds + start.elapsed().as_secs_f64();
         let assembly_seconds = condensation_seconds + scatter_seconds;
 
         let (mut x, factorisation_seconds, solve_seconds, relative_residual, refinement_steps) =
@@ -369,7 +481,10 @@ impl StokesSolver {
                         info.iterations,
                     )
                 }
-                None => self.factor_and_solve()?,
+                None => {
+                    let (x, solve_s, residual, steps) = self.direct_solve();
+                    (x, prepared.factorisation_seconds, solve_s, residual, steps)
+                }
             };
         if relative_residual.is_nan() || relative_residual > self.params.residual_tolerance {
             return Err(StokesError::Inaccurate {
