@@ -70,6 +70,7 @@ fn pde_projection_with_zero_velocity_reproduces_polynomials() {
             PdeProjectionParams {
                 beta: 1e-6,
                 zeta: 0.0,
+                ordering: Default::default(),
             },
         )
         .unwrap();

@@ -100,7 +100,7 @@ pub struct CaseConfig {
     /// Wall conditions on the non-periodic sides (model `two_phase`).
     #[serde(default)]
     pub boundaries: BoundariesConfig,
-    /// Global linear solvers (model `two_phase`).
+    /// Global linear solvers.
     #[serde(default)]
     pub solver: SolverConfig,
     /// Output.
@@ -517,7 +517,8 @@ impl Default for BoundariesConfig {
     }
 }
 
-/// `[solver]`: reuse of the sparse factorisations of the global systems across time steps.
+/// `[solver]`: ordering of the global sparse systems and reuse of their factorisations across
+/// time steps.
 ///
 /// With reuse, the previous step's factorisation preconditions a stationary iteration
 /// `x += M⁻¹(b − A x)`; when it does not halve the residual per step or has not reached
@@ -543,6 +544,10 @@ pub struct SolverConfig {
     /// Refactorise at least every this many solves.
     #[serde(default = "default_max_age")]
     pub max_age: usize,
+    /// Fill-reducing ordering of every global system: `"nested-dissection"` (geometric, the
+    /// default: 17.0 M factor entries for the 60 × 240 Stokes system) or `"amd"` (20.6 M).
+    #[serde(default)]
+    pub ordering: crate::linalg::Ordering,
 }
 
 fn default_rel_tol() -> f64 {
@@ -563,6 +568,7 @@ impl Default for SolverConfig {
             rel_tol: default_rel_tol(),
             max_iterations: default_max_iterations(),
             max_age: default_max_age(),
+            ordering: Default::default(),
         }
     }
 }

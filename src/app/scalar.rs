@@ -86,6 +86,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
     let params = PdeProjectionParams {
         beta: config.projection.beta,
         zeta: config.projection.zeta,
+        ordering: config.solver.ordering,
     };
     Ok(ScalarTransport::new(
         mesh,

@@ -7,7 +7,7 @@ pub mod ordering;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
-pub use ordering::nested_dissection;
+pub use ordering::{nested_dissection, Ordering};
 pub use sparse::{
     Constraints, Factorization, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };

@@ -7,8 +7,20 @@
 
 use super::ScatterPlan;
 
-/// Parts with at most this many dofs are not split further.
-const LEAF_SIZE: usize = 64;
+/// Fill-reducing ordering of a sparse factorisation (case-file key `solver.ordering`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ordering {
+    /// Geometric nested dissection ([`nested_dissection`]).
+    #[default]
+    NestedDissection,
+    /// faer's approximate minimum degree.
+    Amd,
+}
+
+/// Parts with at most this many dofs are not split further (60 × 240 Stokes system: 15.5 M
+/// factor entries with 16, 17.0 M with 64, 24.3 M with 256).
+const LEAF_SIZE: usize = 16;
 /// Cuts tried per split (the gaps between distinct coordinates nearest the median).
 const MAX_CANDIDATES: usize = 12;
 

@@ -11,9 +11,6 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
-/// Systems with at least this many unknowns are factorised with rayon-parallel kernels.
-const PARALLEL_FACTOR_MIN_DOFS: usize = 150_000;
-
 /// Column-compressed pattern of an assembled (condensed) system plus, for every cell, the index
 /// into the value array of each entry of its local `d × d` matrix.
 ///
@@ -171,6 +168,41 @@ impl ScatterPlan {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// `values += P_cᵀ local P_c` only: constrained rows and columns are skipped (their
+    /// right-side part is added by [`ScatterPlan::add_cell_rhs`]).
+    #[inline]
+    pub fn add_cell_matrix(
+        &self,
+        c: usize,
+        local: &[f64],
+        constraints: Option<&Constraints>,
+        values: &mut [f64],
+    ) {
+        let d = self.local_dim;
+        let dofs = self.cell_dofs(c);
+        let pos = &self.positions[c * d * d..(c + 1) * d * d];
+        for i in 0..d {
+            if constraints.is_some_and(|cons| cons.fixed[dofs[i] as usize]) {
+                continue;
+            }
+            for j in 0..d {
+                if constraints.is_some_and(|cons| cons.fixed[dofs[j] as usize]) {
+                    continue;
+                }
+                values[pos[i * d + j] as usize] += local[i * d + j];
+            }
+        }
+    }
+
+    /// Sets the diagonal of constrained dofs (matrix part of [`ScatterPlan::finish_constraints`]).
+    pub fn finish_constraints_matrix(&self, constraints: &Constraints, values: &mut [f64]) {
+        for d in 0..self.num_dofs {
+            if constraints.fixed[d] {
+                values[self.diagonal[d]] = constraints.diagonal;
             }
         }
     }
@@ -346,6 +378,23 @@ impl SymmetricSolver {
         Self::analyse_ordered(plan, kind, None)
     }
 
+    /// Symbolic analysis with the given fill-reducing `ordering`; `cell_points[c]` (one point per
+    /// cell of the plan, e.g. its centroid) locates the dofs for nested dissection.
+    pub fn analyse_with(
+        plan: &ScatterPlan,
+        kind: Factorization,
+        ordering: super::Ordering,
+        cell_points: &[[f64; 2]],
+    ) -> Result<Self, LinalgError> {
+        match ordering {
+            super::Ordering::Amd => Self::analyse_ordered(plan, kind, None),
+            super::Ordering::NestedDissection => {
+                let order = super::nested_dissection(plan, cell_points);
+                Self::analyse_ordered(plan, kind, Some(&order))
+            }
+        }
+    }
+
     /// Symbolic analysis with a given elimination order (`order[new] = old`, e.g. from
     /// [`super::nested_dissection`]); `None` is AMD.
     pub fn analyse_ordered(
@@ -384,13 +433,11 @@ impl SymmetricSolver {
         let symbolic =
             factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, Default::default())
                 .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-        // Sequential faer kernels measured faster than rayon-parallel ones for the condensed
-        // systems of this project on 2 cores (the cell loops around them are parallel).
-        let par = if plan.num_dofs >= PARALLEL_FACTOR_MIN_DOFS {
-            Par::rayon(0)
-        } else {
-            Par::Seq
-        };
+        // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
+        // supernodal factorisation measured no faster on 2 cores (60 × 240 Stokes system:
+        // 0.37–0.41 s sequential, 0.40–0.50 s parallel), so the second core stays free for
+        // the cell loops and for the factorisation of another system run concurrently.
+        let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),

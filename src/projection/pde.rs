@@ -35,6 +35,9 @@ pub struct PdeProjectionParams {
     pub beta: f64,
     /// `H¹`-seminorm smoothing `ζ` (0 for smooth data, ~20 for density jumps).
     pub zeta: f64,
+    /// Fill-reducing ordering of the global facet system.
+    #[serde(default)]
+    pub ordering: crate::linalg::Ordering,
 }
 
 /// The advective field `a` whose normal component `a·n` is the facet flux.
