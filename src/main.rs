@@ -75,6 +75,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    app::allocator::keep_freed_memory();
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

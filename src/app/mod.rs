@@ -1,6 +1,7 @@
 //! Application layer: case configuration, run loops, output scheduling and the refinement
 //! studies behind the CLI subcommands.
 
+pub mod allocator;
 pub mod bench;
 pub mod checkpoint;
 pub mod config;

@@ -16,7 +16,7 @@ use crate::particles::{advect, ButcherTableau, DgVelocity, Particles, PropertyId
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
 };
-use crate::stokes::{BackwardEuler, StokesInputs, StokesSolver};
+use crate::stokes::{BackwardEuler, StokesCoefficients, StokesInputs, StokesSolver};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -301,8 +301,15 @@ impl TwoPhase {
             .map_err(proj_err)?;
         times.add(Phase::ProjectDensity, t.elapsed().as_secs_f64());
 
-        // 3. momentum projection
-        let t = Instant::now();
+        // 3. momentum projection, concurrently with 5a. the Stokes matrix (assembly and
+        //    factorisation need ρ^{n+1} and μ only; the single-threaded factorisations of the
+        //    two global systems then run on the two cores at once)
+        let rho_stokes = match self.params.stokes_density {
+            StokesDensity::New => &density.field,
+            StokesDensity::Old => &self.state.rho,
+        };
+        let mut mu = rho_stokes.clone();
+        mu.values.iter_mut().for_each(|v| *v *= self.params.nu);
         let old_momentum = self.old_momentum_integrals();
         let velocity_view = ParticleView {
             x: &self.particles.x,
@@ -310,18 +317,41 @@ impl TwoPhase {
             values: self.particles.property(self.slots.velocity),
             dim: 2,
         };
-        let momentum = self.momentum_projection.project(
-            &self.mesh,
-            &PdeProjectionInput {
-                particles: velocity_view,
-                dt,
-                old_integrals: &old_momentum,
-                advection,
-                cell_weight: Some((&self.basis, &density.field)),
-                facet_weight: Some(&density.facet_values),
-                dirichlet: None,
+        let mesh = &self.mesh;
+        let stokes = &mut self.stokes;
+        let momentum_projection = &mut self.momentum_projection;
+        let (prepared, (momentum, momentum_seconds)) = rayon::join(
+            || {
+                stokes.prepare(
+                    mesh,
+                    &StokesCoefficients {
+                        density: rho_stokes,
+                        viscosity: &mu,
+                        dt: Some(dt),
+                    },
+                )
+            },
+            || {
+                let t = Instant::now();
+                let out = momentum_projection.project(
+                    mesh,
+                    &PdeProjectionInput {
+                        particles: velocity_view,
+                        dt,
+                        old_integrals: &old_momentum,
+                        advection,
+                        cell_weight: Some((&self.basis, &density.field)),
+                        facet_weight: Some(&density.facet_values),
+                        dirichlet: None,
+                    },
+                );
+                (out, t.elapsed().as_secs_f64())
             },
         );
+        let stokes_err = |e: crate::stokes::StokesError| FlowError::Numerical {
+            step,
+            message: format!("Stokes: {e}"),
+        };
         let (u_star, momentum_residual, fallback) = match momentum {
             Ok(out) => (out.field, out.local_residual, false),
             Err(e) if self.params.momentum_fallback_l2 => {
@@ -331,23 +361,21 @@ impl TwoPhase {
             }
             Err(e) => return Err(proj_err(e)),
         };
-        times.add(Phase::ProjectMomentum, t.elapsed().as_secs_f64());
+        times.add(Phase::ProjectMomentum, momentum_seconds);
+        prepared.map_err(stokes_err)?;
 
         // 4. diagnostics of the projections (before Stokes)
-        let rho_new = density.field;
-        let (rho_min, rho_max) = rho_new.min_max();
+        let (rho_min, rho_max) = density.field.min_max();
         let mass = density.weighted_integral[0];
 
-        // 5. Stokes
+        // 5b. Stokes load, solve and back substitution
         let rho_stokes = match self.params.stokes_density {
-            StokesDensity::New => &rho_new,
+            StokesDensity::New => &density.field,
             StokesDensity::Old => &self.state.rho,
         };
-        let mut mu = rho_stokes.clone();
-        mu.values.iter_mut().for_each(|v| *v *= self.params.nu);
         let solution = self
             .stokes
-            .solve(
+            .solve_prepared(
                 &self.mesh,
                 &StokesInputs {
                     density: rho_stokes,
@@ -360,10 +388,8 @@ impl TwoPhase {
                     force: None,
                 },
             )
-            .map_err(|e| FlowError::Numerical {
-                step,
-                message: format!("Stokes: {e}"),
-            })?;
+            .map_err(stokes_err)?;
+        let rho_new = density.field;
         let st = &solution.statistics;
         times.add(Phase::StokesAssemble, st.assembly_seconds);
         times.add(
