@@ -56,24 +56,23 @@ pub fn condense_cell(
     scratch.column.resize(nl, 0.0);
     let (y_mat, rest) = back.split_at_mut(nl * nf);
     let z_mat = &mut rest[..nl * nu];
-    // Y = A_S⁻¹ G_S, column by column (pressure rows of G_S are zero)
-    for col in 0..nf {
-        for i in 0..nu {
-            scratch.column[i] = blocks.g[i * nf + col];
-        }
-        scratch.column[nu..].iter_mut().for_each(|v| *v = 0.0);
-        scratch.saddle.solve_in_place(&mut scratch.column);
-        for i in 0..nl {
-            y_mat[i * nf + col] = scratch.column[i];
-        }
-    }
-    // Z = A_S⁻¹ [I; 0]
+    // Z = A_S⁻¹ [I; 0]: n_u local solves
     for col in 0..nu {
         scratch.column.iter_mut().for_each(|v| *v = 0.0);
         scratch.column[col] = 1.0;
         scratch.saddle.solve_in_place(&mut scratch.column);
         for i in 0..nl {
             z_mat[i * nu + col] = scratch.column[i];
+        }
+    }
+    // Y = A_S⁻¹ G_S = Z G (the pressure rows of G_S are zero)
+    for i in 0..nl {
+        let y_row = &mut y_mat[i * nf..(i + 1) * nf];
+        y_row.iter_mut().for_each(|v| *v = 0.0);
+        for (l, &z) in z_mat[i * nu..(i + 1) * nu].iter().enumerate() {
+            for (y, &g) in y_row.iter_mut().zip(&blocks.g[l * nf..(l + 1) * nf]) {
+                *y += z * g;
+            }
         }
     }
     // S = B_S − G_Sᵀ Y (only velocity rows of G_S are nonzero)
