@@ -633,3 +633,95 @@ fn case_file_convergence_study() {
     config.mesh.domain = [[0.0, 0.0], [2.0, 1.0]];
     assert!(matches!(run(&config), Err(StokesError::Config(_))));
 }
+
+/// Nested dissection on the crossed, x-periodic mesh of the Rayleigh–Taylor case (where dofs on
+/// one line share coordinates and a careless median split gives ragged separators) needs fewer
+/// factor entries than AMD, and the solve with it matches the AMD solve.
+#[test]
+fn nested_dissection_beats_amd_on_the_crossed_periodic_mesh() {
+    use pmflow::linalg::{
+        nested_dissection, Factorization, Ordering, ScatterPlan, SymmetricSolver,
+    };
+    use pmflow::stokes::StokesSpaces;
+    let mesh = rectangle(
+        [[0.0, 0.0], [1.0, 4.0]],
+        [24, 96],
+        Diagonal::Crossed,
+        [true, false],
+    )
+    .unwrap();
+    let spaces = StokesSpaces::new(&mesh, 1, TraceKind::Continuous).unwrap();
+    let plan = ScatterPlan::build(
+        spaces.num_condensed_dofs(),
+        spaces.condensed_local_dim(),
+        &spaces.condensed_cell_dofs(&mesh),
+    );
+    let order = nested_dissection(&plan, &mesh.cell_centroids());
+    let mut sorted = order.clone();
+    sorted.sort_unstable();
+    assert!(
+        sorted.iter().enumerate().all(|(i, &d)| i == d),
+        "a permutation"
+    );
+    let nd =
+        SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, Some(&order)).unwrap();
+    let amd = SymmetricSolver::analyse(&plan, Factorization::Cholesky).unwrap();
+    assert!(
+        (nd.factor_nnz() as f64) < 0.95 * amd.factor_nnz() as f64,
+        "nested dissection {} vs AMD {} factor entries",
+        nd.factor_nnz(),
+        amd.factor_nnz()
+    );
+    // same answer with either ordering
+    let bcs = BoundaryConditions::no_slip()
+        .with_side(Side::Left, WallCondition::Periodic)
+        .with_side(Side::Right, WallCondition::Periodic);
+    let basis = LagrangeTriangle::new(1);
+    let rho = DgField::interpolate(&mesh, &basis, 1, |x, o| {
+        o[0] = if x[1] > 2.0 + 0.1 * (6.28 * x[0]).cos() {
+            3.0
+        } else {
+            1.0
+        }
+    });
+    let mut mu = rho.clone();
+    mu.values.iter_mut().for_each(|v| *v /= 256.0);
+    let us = DgField::zeros(mesh.num_cells(), 1, 2);
+    let solve = |ordering: Ordering| {
+        let mut p = StokesParameters::new(1);
+        p.ordering = ordering;
+        StokesSolver::new(&mesh, p, &bcs)
+            .unwrap()
+            .solve(
+                &mesh,
+                &StokesInputs {
+                    density: &rho,
+                    viscosity: &mu,
+                    time_step: Some(BackwardEuler {
+                        dt: 1e-3,
+                        previous_velocity: &us,
+                    }),
+                    gravity: [0.0, -1.0],
+                    force: None,
+                },
+            )
+            .unwrap()
+    };
+    let (a, b) = (solve(Ordering::NestedDissection), solve(Ordering::Amd));
+    let scale = b.velocity.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = a
+        .velocity
+        .values
+        .iter()
+        .zip(&b.velocity.values)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    // different elimination orders round differently: the two answers agree to the
+    // conditioning of the condensed system times its relative residual (≈ 1e-14), measured
+    // 2.1e-10 relative here, so 1e-8 still catches any wrong permutation (an O(1) error)
+    assert!(
+        scale > 1e-6 && diff <= 1e-8 * scale,
+        "ND vs AMD: {diff:e} (scale {scale:e})"
+    );
+    assert!(a.statistics.relative_residual <= 1e-12 && b.statistics.relative_residual <= 1e-12);
+    assert_solenoidal(&mesh, &a, true, "nested dissection");
+}

@@ -119,6 +119,12 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
             json["phases"][key].as_f64().unwrap_or(0.0)
         );
     }
+    // sub-phases printed only (bench.json keeps the keys of design.md §5.4)
+    println!(
+        "  (of stokes_solve: factorisation {:.4} s/step; diagnostics {:.4} s/step; the momentum\n   projection runs concurrently with the Stokes matrix assembly and factorisation)",
+        med(|p| p.stokes_factorisation),
+        med(|p| p.diagnostics)
+    );
     println!(
         "  {:<18} {:>9.4} s/step (median of {steps})",
         "step_total",

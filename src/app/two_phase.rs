@@ -520,6 +520,8 @@ pub fn run_two_phase(
             "stokes_solve": per_step(totals.stokes_solve),
             "particle_update": per_step(totals.particle_update),
             "output": per_step(totals.output),
+            "stokes_factorisation": per_step(totals.stokes_factorisation),
+            "diagnostics": per_step(totals.diagnostics),
         },
         "peak_rss_bytes": super::progress::peak_rss_bytes(),
     });
@@ -535,4 +537,6 @@ fn accumulate(total: &mut PhaseTimes, t: &PhaseTimes) {
     total.stokes_solve += t.stokes_solve;
     total.particle_update += t.particle_update;
     total.output += t.output;
+    total.stokes_factorisation += t.stokes_factorisation;
+    total.diagnostics += t.diagnostics;
 }

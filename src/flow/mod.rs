@@ -23,6 +23,11 @@ pub enum Phase {
     StokesAssemble,
     /// Stokes factorisation and solve.
     StokesSolve,
+    /// The numeric factorisation inside [`Phase::StokesSolve`] (a part of it, not added to
+    /// the step total).
+    StokesFactorisation,
+    /// End-of-step diagnostics (divergence, kinetic energy, interface extent).
+    Diagnostics,
     /// Particle velocity update.
     ParticleUpdate,
     /// Output.
@@ -46,6 +51,12 @@ pub struct PhaseTimes {
     pub particle_update: f64,
     /// Output.
     pub output: f64,
+    /// Stokes numeric factorisation (included in `stokes_solve`).
+    #[serde(default)]
+    pub stokes_factorisation: f64,
+    /// End-of-step diagnostics.
+    #[serde(default)]
+    pub diagnostics: f64,
 }
 
 impl PhaseTimes {
@@ -59,9 +70,12 @@ impl PhaseTimes {
             Phase::StokesSolve => &mut self.stokes_solve,
             Phase::ParticleUpdate => &mut self.particle_update,
             Phase::Output => &mut self.output,
+            Phase::StokesFactorisation => &mut self.stokes_factorisation,
+            Phase::Diagnostics => &mut self.diagnostics,
         } += seconds;
     }
-    /// Sum of all phases.
+    /// Sum of all phases (`stokes_factorisation` is part of `stokes_solve`). Phases that run
+    /// concurrently (the momentum projection and the Stokes matrix) are both counted.
     pub fn total(&self) -> f64 {
         self.advect
             + self.project_density
@@ -70,6 +84,7 @@ impl PhaseTimes {
             + self.stokes_solve
             + self.particle_update
             + self.output
+            + self.diagnostics
     }
 }
 

@@ -396,6 +396,7 @@ impl TwoPhase {
             Phase::StokesSolve,
             st.factorisation_seconds + st.solve_seconds + st.back_substitution_seconds,
         );
+        times.add(Phase::StokesFactorisation, st.factorisation_seconds);
         if let Some(c) = solution.velocity.first_non_finite_cell() {
             return Err(FlowError::Numerical {
                 step,
@@ -426,10 +427,12 @@ impl TwoPhase {
 
         self.step = step;
         self.time += dt;
+        let t = Instant::now();
         let div_u_max =
             crate::stokes::diagnostics::divergence_max(&self.mesh, &self.state.velocity);
         let kinetic_energy = self.kinetic_energy();
         let (bubble_y, spike_y) = self.interface_extent();
+        times.add(Phase::Diagnostics, t.elapsed().as_secs_f64());
         Ok(TwoPhaseReport {
             step,
             time: self.time,

@@ -151,6 +151,20 @@ struct Scratch {
     col: Vec<f64>,
 }
 
+/// The scalar weight field `wf` (basis `wb`) at quadrature point `q` of `ct` in cell `c`: from
+/// the tabulated basis values when `wf` has the basis of the tables, else by evaluation.
+#[inline]
+fn weight_at(wb: &LagrangeTriangle, wf: &DgField, c: usize, ct: &CellTables, q: usize) -> f64 {
+    let phi = ct.phi_at(q);
+    if wf.components == 1 && wf.nodes_per_cell == phi.len() && wf.degree == wb.degree {
+        phi.iter().zip(wf.cell(c)).map(|(a, b)| a * b).sum()
+    } else {
+        let mut v = [0.0];
+        wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+        v[0]
+    }
+}
+
 impl PdeProjection {
     /// Builds the projection for `DG P_k` on `mesh`.
     pub fn new(
@@ -396,8 +410,7 @@ impl PdeProjection {
                     let w = ct.weight(q, geo);
                     let phi = ct.phi_at(q);
                     if let Some((wb, wf)) = input.cell_weight {
-                        let mut v = [0.0];
-                        wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+                        let v = [weight_at(wb, wf, c, ct, q)];
                         for i in 0..n {
                             s.g[i] += w * v[0] * phi[i];
                         }
@@ -640,8 +653,7 @@ impl PdeProjection {
                         for q in 0..ct.num_points() {
                             let w = ct.weight(q, geo);
                             let phi = ct.phi_at(q);
-                            let mut wv = [0.0];
-                            wf.eval_reference(wb, c, ct.rule.points[q], &mut wv);
+                            let wv = [weight_at(wb, wf, c, ct, q)];
                             for comp in 0..dim {
                                 let mut v = 0.0;
                                 for i in 0..n {
