@@ -678,7 +678,7 @@ fn nested_dissection_beats_amd_on_the_crossed_periodic_mesh() {
         .with_side(Side::Right, WallCondition::Periodic);
     let basis = LagrangeTriangle::new(1);
     let rho = DgField::interpolate(&mesh, &basis, 1, |x, o| {
-        o[0] = if x[1] > 2.0 + 0.1 * (6.28 * x[0]).cos() {
+        o[0] = if x[1] > 2.0 + 0.1 * (std::f64::consts::TAU * x[0]).cos() {
             3.0
         } else {
             1.0
