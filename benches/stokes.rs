@@ -8,7 +8,8 @@
 //! factorisation, solve (triangular solves + refinement + residual) and back substitution.
 //!
 //! `cargo bench --bench stokes` (optionally `-- <solves>`; `STOKES_REFINE=<n>` sets the largest
-//! number of refinement steps, default 1, taken only above a relative residual of 1e-12).
+//! number of refinement steps, default 1, taken only above a relative residual of 1e-12;
+//! `STOKES_NX=<n>` uses n × 4n cells instead of 60 × 240).
 
 use pmflow::fem::{DgField, LagrangeTriangle};
 use pmflow::mesh::{rectangle, Diagonal, Side};
@@ -24,9 +25,13 @@ fn main() {
         .find_map(|a| a.parse().ok())
         .unwrap_or(4);
     let t0 = Instant::now();
+    let nx: usize = std::env::var("STOKES_NX")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60);
     let mesh = rectangle(
         [[0.0, 0.0], [1.0, 4.0]],
-        [60, 240],
+        [nx, 4 * nx],
         Diagonal::Crossed,
         [true, false],
     )

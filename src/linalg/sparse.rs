@@ -430,9 +430,16 @@ impl SymmetricSolver {
             }
             None => SymmetricOrdering::Amd,
         };
-        let symbolic =
-            factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, Default::default())
-                .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        let symbolic = factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, {
+            // faer's automatic choice takes the simplicial factorisation for the systems
+            // of the 15 × 60 case, which measured 2.2× slower than the supernodal one
+            // (Stokes, 14 k unknowns: 0.019 vs 0.0086 s)
+            let mut p: faer::sparse::linalg::cholesky::CholeskySymbolicParams = Default::default();
+            p.supernodal_flop_ratio_threshold =
+                faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL;
+            p
+        })
+        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
         // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
         // supernodal factorisation measured no faster on 2 cores (60 × 240 Stokes system:
         // 0.37–0.41 s sequential, 0.40–0.50 s parallel), so the second core stays free for
