@@ -434,10 +434,11 @@ impl SymmetricSolver {
             // faer's automatic choice takes the simplicial factorisation for the systems
             // of the 15 × 60 case, which measured 2.2× slower than the supernodal one
             // (Stokes, 14 k unknowns: 0.019 vs 0.0086 s)
-            let mut p: faer::sparse::linalg::cholesky::CholeskySymbolicParams = Default::default();
-            p.supernodal_flop_ratio_threshold =
-                faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL;
-            p
+            faer::sparse::linalg::cholesky::CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold:
+                    faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
+                ..Default::default()
+            }
         })
         .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
         // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
