@@ -173,3 +173,83 @@ fn too_few_particles_is_reported_with_the_cell() {
         "{msg}"
     );
 }
+
+/// Cells holding fewer than dim P_k particles (the seed's Rayleigh–Taylor run has a few after
+/// t ≈ 3 at 60 × 240) still get a conservative PDE projection: the mass constraint, ζ and the
+/// facet penalty β make the local system nonsingular, as in the reference. An empty cell is
+/// an error naming the cell.
+#[test]
+fn pde_projection_accepts_sparse_cells_and_rejects_empty_ones() {
+    let mesh = unit_square(8);
+    let (all, id) = random_particles(&mesh, 128 * 20, 1, |x, o| o[0] = 1.0 + x[0] * x[1]);
+    let keep_in = |sparse: &[(usize, usize)]| {
+        let mut p = Particles::new(mesh.num_cells());
+        let q = p.add_property(1);
+        let offsets = all.offsets();
+        for c in 0..mesh.num_cells() {
+            let limit = sparse
+                .iter()
+                .find(|(cell, _)| *cell == c)
+                .map_or(usize::MAX, |(_, n)| *n);
+            for i in (offsets[c] as usize..offsets[c + 1] as usize).take(limit) {
+                p.push(all.x[i], c);
+                let v = p.property_mut(q);
+                let len = v.len();
+                v[len - 1] = all.property(id)[i];
+            }
+        }
+        p.sort_by_cell();
+        (p, q)
+    };
+    for (k, zeta) in [(1usize, 0.0), (1, 20.0), (2, 0.0)] {
+        let basis = LagrangeTriangle::new(k);
+        let old = DgField::interpolate(&mesh, &basis, 1, |x, o| o[0] = 1.0 + x[0] * x[1]);
+        let integrals = cell_integrals(&mesh, &CellTables::new(&basis, 2 * k), &old);
+        let mut proj = PdeProjection::new(
+            &mesh,
+            k,
+            PdeProjectionParams {
+                beta: 1e-6,
+                zeta,
+                ordering: Default::default(),
+            },
+        )
+        .unwrap();
+        let mut run = |p: &Particles, q| {
+            proj.project(
+                &mesh,
+                &PdeProjectionInput {
+                    particles: view(p, q),
+                    dt: 0.01,
+                    old_integrals: &integrals,
+                    advection: Advection::Constant([0.3, 0.1]),
+                    cell_weight: None,
+                    facet_weight: None,
+                    dirichlet: None,
+                },
+            )
+        };
+        // cells 17, 40 and 99 keep 2, 1 and 2 particles (fewer than dim P_k = 3 or 6)
+        let (p, q) = keep_in(&[(17, 2), (40, 1), (99, 2)]);
+        assert_eq!(
+            p.offsets()[41] - p.offsets()[40],
+            1,
+            "cell 40 keeps one particle"
+        );
+        let out = run(&p, q).unwrap_or_else(|e| panic!("k={k}, ζ={zeta}: {e}"));
+        assert!(out.field.first_non_finite_cell().is_none());
+        assert!(
+            out.local_residual <= 1e-13,
+            "k={k}, ζ={zeta}: eq. (14) residual {:e}",
+            out.local_residual
+        );
+        let (p, q) = keep_in(&[(17, 2), (63, 0)]);
+        match run(&p, q) {
+            Err(pmflow::projection::ProjectionError::EmptyCell { cell }) => assert_eq!(cell, 63),
+            other => panic!(
+                "expected EmptyCell, got {:?}",
+                other.map(|o| o.local_residual)
+            ),
+        }
+    }
+}

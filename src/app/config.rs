@@ -546,8 +546,14 @@ pub struct SolverConfig {
     pub max_age: usize,
     /// Fill-reducing ordering of every global system: `"nested-dissection"` (geometric, the
     /// default: 17.0 M factor entries for the 60 × 240 Stokes system) or `"amd"` (20.6 M).
-    #[serde(default)]
+    /// (Not written when it is the default, so that case hashes, and with them `--resume`, of
+    /// runs made before this key existed still match.)
+    #[serde(default, skip_serializing_if = "is_default_ordering")]
     pub ordering: crate::linalg::Ordering,
+}
+
+fn is_default_ordering(o: &crate::linalg::Ordering) -> bool {
+    *o == crate::linalg::Ordering::default()
 }
 
 fn default_rel_tol() -> f64 {

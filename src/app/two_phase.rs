@@ -321,6 +321,8 @@ pub struct TwoPhaseRunResult {
     pub times: PhaseTimes,
     /// Steps done in this invocation.
     pub steps_done: usize,
+    /// Steps with cells holding fewer than `dim P_k` particles, and the largest such count.
+    pub sparse_steps: (usize, usize),
 }
 
 fn write_snapshot(snaps: &mut Snapshots, sim: &TwoPhase) -> Result<(), AppError> {
@@ -408,6 +410,7 @@ pub fn run_two_phase(
         wall_s: 0.0,
         times: PhaseTimes::default(),
         steps_done: 0,
+        sparse_steps: (0, 0),
     };
     while sim.step < steps {
         let mut times = PhaseTimes::default();
@@ -460,6 +463,22 @@ pub fn run_two_phase(
         result.max_mass_rel_change = result.max_mass_rel_change.max(rel.abs());
         result.max_local_residual = result.max_local_residual.max(report.local_mass_residual);
         result.max_div_u = result.max_div_u.max(report.div_u_max);
+        if report.sparse_cells.0 > 0 {
+            if result.sparse_steps.0 == 0 {
+                let msg = format!(
+                    "warning: step {}: {} cell(s) hold fewer than dim P_k particles (first: cell {}); the projections stay conservative there but are less accurate",
+                    report.step,
+                    report.sparse_cells.0,
+                    report.sparse_cells.1.unwrap_or(0)
+                );
+                match &progress {
+                    Some(pb) => pb.println(msg),
+                    None => eprintln!("{msg}"),
+                }
+            }
+            result.sparse_steps.0 += 1;
+            result.sparse_steps.1 = result.sparse_steps.1.max(report.sparse_cells.0);
+        }
         result.last = report;
         result.steps_done += 1;
         if super::interrupt::requested() && sim.step < steps {
@@ -508,6 +527,8 @@ pub fn run_two_phase(
         "max_abs_mass_rel_change": result.max_mass_rel_change,
         "max_local_mass_residual": result.max_local_residual,
         "max_div_u": result.max_div_u,
+        "steps_with_sparse_cells": result.sparse_steps.0,
+        "max_sparse_cells": result.sparse_steps.1,
         "wall_s_this_invocation": result.wall_s,
         "wall_s_total": wall,
         "steps_this_invocation": result.steps_done,

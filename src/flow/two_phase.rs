@@ -108,6 +108,9 @@ pub struct ParticleSlots {
 pub struct TwoPhaseReport {
     /// Step (1-based).
     pub step: usize,
+    /// Cells with fewer than `dim P_k` particles in the projections, and the first of them.
+    #[serde(default)]
+    pub sparse_cells: (usize, Option<usize>),
     /// Time after the step.
     pub time: f64,
     /// `∫ ρ_h^{n+1}`.
@@ -438,6 +441,7 @@ impl TwoPhase {
             time: self.time,
             mass,
             local_mass_residual: density.local_residual,
+            sparse_cells: density.sparse_cells,
             local_momentum_residual: momentum_residual,
             boundary_mass_flux: dt * density.boundary_flux[0],
             rho_min,

@@ -48,6 +48,12 @@ pub enum ProjectionError {
         /// Polynomial degree.
         degree: usize,
     },
+    /// A cell without particles (the PDE projection needs at least one per cell).
+    #[error("cell {cell} holds no particle")]
+    EmptyCell {
+        /// Cell index.
+        cell: usize,
+    },
     /// The particles of a cell lie on a common zero set of a `P_k` polynomial (e.g. collinear).
     #[error(
         "cell {cell}: its {found} particles do not determine a P{degree} fit (e.g. collinear)"

@@ -108,6 +108,9 @@ pub struct PdeProjectionOutput {
     /// `∫_Ω w ψ_h` per component.
     pub weighted_integral: [f64; 2],
     /// Phase timings.
+    /// Cells holding fewer than `dim P_k` (but at least one) particles: still conservative,
+    /// but less accurate there; `(count, first such cell)`.
+    pub sparse_cells: (usize, Option<usize>),
     pub timings: ProjectionTimings,
 }
 
@@ -392,13 +395,12 @@ impl PdeProjection {
                 let mut qp = [0.0; MAX_BASIS * 2];
                 let found =
                     particle_contributions(mesh, basis, &input.particles, c, &mut s.a, &mut qp);
-                if found < n {
-                    return Err(ProjectionError::TooFewParticles {
-                        cell: c,
-                        found,
-                        needed: n,
-                        degree: k,
-                    });
+                // Fewer than dim P_k particles still give a nonsingular local system: the
+                // mass constraint, ζ∫∇ψ·∇ψ and the facet penalty β control the directions the
+                // particles miss (as in the reference, which only rejects empty cells); a
+                // singular block is reported by the local factorisation below.
+                if found == 0 {
+                    return Err(ProjectionError::EmptyCell { cell: c });
                 }
                 let geo = mesh.cell_geometry(c);
                 // cell terms: ζ ∫∇φ·∇φ and G = ∫ w φ / Δt
@@ -608,6 +610,20 @@ impl PdeProjection {
             local_residual: balance.residual,
             boundary_flux: balance.boundary_flux,
             weighted_integral: balance.integral,
+            sparse_cells: {
+                let offsets = input.particles.offsets;
+                let n = self.basis.dim();
+                let mut first = None;
+                let mut count = 0;
+                for c in 0..mesh.num_cells() {
+                    let m = (offsets[c + 1] - offsets[c]) as usize;
+                    if m > 0 && m < n {
+                        count += 1;
+                        first.get_or_insert(c);
+                    }
+                }
+                (count, first)
+            },
             timings: ProjectionTimings {
                 assemble: t_assemble,
                 factor: t_factor,
