@@ -25,6 +25,32 @@ fn unit_square(n: usize, diagonal: Diagonal) -> Mesh {
 }
 
 /// Pointwise divergence-free, normal-continuous, no normal leak on strong walls (§3.1, §8.5).
+/// The Rayleigh–Taylor channel: `[0, 1] × [0, height]`, crossed cells, periodic in x, no-slip
+/// top and bottom.
+fn periodic_channel(cells: [usize; 2], height: f64) -> (Mesh, BoundaryConditions) {
+    let mesh = rectangle(
+        [[0.0, 0.0], [1.0, height]],
+        cells,
+        Diagonal::Crossed,
+        [true, false],
+    )
+    .unwrap();
+    let bcs = BoundaryConditions::no_slip()
+        .with_side(Side::Left, WallCondition::Periodic)
+        .with_side(Side::Right, WallCondition::Periodic);
+    (mesh, bcs)
+}
+
+/// `ρ` = 3 above the interface `y = interface(x)`, 1 below (DG P1), and `μ = ρ / 256`.
+fn two_fluid(mesh: &Mesh, interface: impl Fn(f64) -> f64 + Sync) -> (DgField, DgField) {
+    let rho = DgField::interpolate(mesh, &LagrangeTriangle::new(1), 1, |x, o| {
+        o[0] = if x[1] > interface(x[0]) { 3.0 } else { 1.0 }
+    });
+    let mut mu = rho.clone();
+    mu.values.iter_mut().for_each(|v| *v /= 256.0);
+    (rho, mu)
+}
+
 fn assert_solenoidal(mesh: &Mesh, s: &StokesSolution, check_leak: bool, what: &str) {
     let div = divergence_l2(mesh, &s.velocity);
     let jump = normal_jump_max(mesh, &s.velocity);
@@ -373,35 +399,12 @@ fn traction_free_hydrostatic_column() {
 /// answer as a fresh solver; the result does not depend on the number of threads.
 #[test]
 fn second_solve_reuses_symbolic_analysis() {
-    let mesh = rectangle(
-        [[0.0, 0.0], [1.0, 2.0]],
-        [6, 12],
-        Diagonal::Crossed,
-        [true, false],
-    )
-    .unwrap();
-    let bcs = BoundaryConditions::no_slip()
-        .with_side(Side::Left, WallCondition::Periodic)
-        .with_side(Side::Right, WallCondition::Periodic);
-    let basis = LagrangeTriangle::new(1);
-    let rho_a = DgField::interpolate(&mesh, &basis, 1, |x, o| {
-        o[0] = if x[1] > 1.0 { 3.0 } else { 1.0 }
-    });
-    let rho_b = DgField::interpolate(&mesh, &basis, 1, |x, o| {
-        o[0] = if x[1] > 1.0 + 0.1 * (6.0 * x[0]).cos() {
-            3.0
-        } else {
-            1.0
-        }
-    });
-    let mu = |rho: &DgField| {
-        let mut m = rho.clone();
-        m.values.iter_mut().for_each(|v| *v /= 256.0);
-        m
-    };
+    let (mesh, bcs) = periodic_channel([6, 12], 2.0);
+    let (rho_a, mu_a) = two_fluid(&mesh, |_| 1.0);
+    let (rho_b, mu_b) = two_fluid(&mesh, |x| 1.0 + 0.1 * (6.0 * x).cos());
     let us = DgField::zeros(mesh.num_cells(), 1, 2);
-    let (ra, ma) = (&rho_a, &mu(&rho_a));
-    let (rb, mb) = (&rho_b, &mu(&rho_b));
+    let (ra, ma) = (&rho_a, &mu_a);
+    let (rb, mb) = (&rho_b, &mu_b);
     let solve = |solver: &mut StokesSolver, rho: &DgField, mu: &DgField| {
         solver
             .solve(
@@ -470,26 +473,9 @@ fn second_solve_reuses_symbolic_analysis() {
 /// is refused.
 #[test]
 fn prepared_matrix_then_load_equals_one_solve() {
-    let mesh = rectangle(
-        [[0.0, 0.0], [1.0, 2.0]],
-        [6, 12],
-        Diagonal::Crossed,
-        [true, false],
-    )
-    .unwrap();
-    let bcs = BoundaryConditions::no_slip()
-        .with_side(Side::Left, WallCondition::Periodic)
-        .with_side(Side::Right, WallCondition::Periodic);
+    let (mesh, bcs) = periodic_channel([6, 12], 2.0);
+    let (rho, mu) = two_fluid(&mesh, |x| 1.0 + 0.1 * (6.0 * x).cos());
     let basis = LagrangeTriangle::new(1);
-    let rho = DgField::interpolate(&mesh, &basis, 1, |x, o| {
-        o[0] = if x[1] > 1.0 + 0.1 * (6.0 * x[0]).cos() {
-            3.0
-        } else {
-            1.0
-        }
-    });
-    let mut mu = rho.clone();
-    mu.values.iter_mut().for_each(|v| *v /= 256.0);
     let us = DgField::interpolate(&mesh, &basis, 2, |x, o| {
         o[0] = (3.0 * x[1]).sin();
         o[1] = 0.2 * x[0];
@@ -643,13 +629,7 @@ fn nested_dissection_beats_amd_on_the_crossed_periodic_mesh() {
         nested_dissection, Factorization, Ordering, ScatterPlan, SymmetricSolver,
     };
     use pmflow::stokes::StokesSpaces;
-    let mesh = rectangle(
-        [[0.0, 0.0], [1.0, 4.0]],
-        [24, 96],
-        Diagonal::Crossed,
-        [true, false],
-    )
-    .unwrap();
+    let (mesh, bcs) = periodic_channel([24, 96], 4.0);
     let spaces = StokesSpaces::new(&mesh, 1, TraceKind::Continuous).unwrap();
     let plan = ScatterPlan::build(
         spaces.num_condensed_dofs(),
@@ -673,19 +653,7 @@ fn nested_dissection_beats_amd_on_the_crossed_periodic_mesh() {
         amd.factor_nnz()
     );
     // same answer with either ordering
-    let bcs = BoundaryConditions::no_slip()
-        .with_side(Side::Left, WallCondition::Periodic)
-        .with_side(Side::Right, WallCondition::Periodic);
-    let basis = LagrangeTriangle::new(1);
-    let rho = DgField::interpolate(&mesh, &basis, 1, |x, o| {
-        o[0] = if x[1] > 2.0 + 0.1 * (std::f64::consts::TAU * x[0]).cos() {
-            3.0
-        } else {
-            1.0
-        }
-    });
-    let mut mu = rho.clone();
-    mu.values.iter_mut().for_each(|v| *v /= 256.0);
+    let (rho, mu) = two_fluid(&mesh, |x| 2.0 + 0.1 * (std::f64::consts::TAU * x).cos());
     let us = DgField::zeros(mesh.num_cells(), 1, 2);
     let solve = |ordering: Ordering| {
         let mut p = StokesParameters::new(1);

@@ -372,10 +372,6 @@ impl TwoPhase {
         let mass = density.weighted_integral[0];
 
         // 5b. Stokes load, solve and back substitution
-        let rho_stokes = match self.params.stokes_density {
-            StokesDensity::New => &density.field,
-            StokesDensity::Old => &self.state.rho,
-        };
         let solution = self
             .stokes
             .solve_prepared(

@@ -182,7 +182,7 @@ mod tests {
     }
 
     #[test]
-    fn nested_dissection_is_a_permutation_with_fill_close_to_amd_on_a_grid() {
+    fn nested_dissection_is_a_permutation_with_less_fill_than_amd() {
         let (plan, pts) = grid(120);
         let order = nested_dissection(&plan, &pts);
         let mut seen = vec![false; plan.num_dofs()];
@@ -190,17 +190,19 @@ mod tests {
             assert!(!seen[d]);
             seen[d] = true;
         }
-        let amd = SymmetricSolver::analyse(&plan, Factorization::Cholesky).unwrap();
-        let nd =
-            SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, Some(&order)).unwrap();
-        // supernodal factor entries on this 14 641-dof grid: AMD 663 567, ND 687 707 (the
-        // exact fill of ND is lower, 580 143, but relaxed supernodes pad it more); on the
-        // crossed Stokes systems ND wins clearly (tests/stokes.rs)
-        assert!(
-            (nd.factor_nnz() as f64) < 1.1 * amd.factor_nnz() as f64,
-            "nnz(L): amd {} nd {}",
-            amd.factor_nnz(),
-            nd.factor_nnz()
-        );
+        // exact fill (simplicial structure, no supernode padding): ND 580 143 < AMD 663 567
+        let exact = |order: Option<&[usize]>| {
+            crate::linalg::sparse::symbolic_cholesky(
+                &plan,
+                order,
+                faer::sparse::linalg::SupernodalThreshold::FORCE_SIMPLICIAL,
+            )
+            .unwrap()
+            .len_val()
+        };
+        let (nd, amd) = (exact(Some(&order)), exact(None));
+        assert!(nd < amd, "exact nnz(L): nested dissection {nd}, AMD {amd}");
+        // and the solver accepts the order
+        SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, Some(&order)).unwrap();
     }
 }

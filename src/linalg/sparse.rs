@@ -6,8 +6,10 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LdltRef, LltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -275,7 +277,7 @@ impl ScatterPlan {
         });
     }
 
-    fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
+    pub(crate) fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
         SymbolicSparseColMatRef::new_checked(
             self.num_dofs,
             self.num_dofs,
@@ -358,6 +360,45 @@ pub enum Factorization {
     },
 }
 
+/// Symbolic Cholesky structure of the plan's pattern for the elimination order `order`
+/// (`order[new] = old`; `None`: AMD) with the given supernodal/simplicial choice.
+pub(crate) fn symbolic_cholesky(
+    plan: &ScatterPlan,
+    order: Option<&[usize]>,
+    threshold: SupernodalThreshold,
+) -> Result<SymbolicCholesky<usize>, LinalgError> {
+    let inverse: Vec<usize>;
+    let ordering = match order {
+        Some(fwd) => {
+            if fwd.len() != plan.num_dofs {
+                return Err(LinalgError::Factorization(format!(
+                    "ordering of length {} for {} unknowns",
+                    fwd.len(),
+                    plan.num_dofs
+                )));
+            }
+            let mut inv = vec![usize::MAX; fwd.len()];
+            for (new, &old) in fwd.iter().enumerate() {
+                if old >= inv.len() || inv[old] != usize::MAX {
+                    return Err(LinalgError::Factorization(
+                        "ordering is not a permutation".into(),
+                    ));
+                }
+                inv[old] = new;
+            }
+            inverse = inv;
+            SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(fwd, &inverse, fwd.len()))
+        }
+        None => SymmetricOrdering::Amd,
+    };
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: threshold,
+        ..Default::default()
+    };
+    factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, params)
+        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))
+}
+
 /// A sparse symmetric direct solver for one [`ScatterPlan`]: the symbolic analysis (AMD
 /// ordering, elimination tree, supernodes) is done once, numeric factorisations reuse it and
 /// its buffers.
@@ -402,45 +443,10 @@ impl SymmetricSolver {
         kind: Factorization,
         order: Option<&[usize]>,
     ) -> Result<Self, LinalgError> {
-        let inverse: Vec<usize>;
-        let ordering = match order {
-            Some(fwd) => {
-                if fwd.len() != plan.num_dofs {
-                    return Err(LinalgError::Factorization(format!(
-                        "ordering of length {} for {} unknowns",
-                        fwd.len(),
-                        plan.num_dofs
-                    )));
-                }
-                let mut inv = vec![usize::MAX; fwd.len()];
-                for (new, &old) in fwd.iter().enumerate() {
-                    if old >= inv.len() || inv[old] != usize::MAX {
-                        return Err(LinalgError::Factorization(
-                            "ordering is not a permutation".into(),
-                        ));
-                    }
-                    inv[old] = new;
-                }
-                inverse = inv;
-                SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(
-                    fwd,
-                    &inverse,
-                    fwd.len(),
-                ))
-            }
-            None => SymmetricOrdering::Amd,
-        };
-        let symbolic = factorize_symbolic_cholesky(plan.symbolic(), Side::Lower, ordering, {
-            // faer's automatic choice takes the simplicial factorisation for the systems
-            // of the 15 × 60 case, which measured 2.2× slower than the supernodal one
-            // (Stokes, 14 k unknowns: 0.019 vs 0.0086 s)
-            faer::sparse::linalg::cholesky::CholeskySymbolicParams {
-                supernodal_flop_ratio_threshold:
-                    faer::sparse::linalg::SupernodalThreshold::FORCE_SUPERNODAL,
-                ..Default::default()
-            }
-        })
-        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        // faer's automatic choice takes the simplicial factorisation for the systems of the
+        // 15 × 60 case, which measured 2.2× slower than the supernodal one (Stokes, 14 k
+        // unknowns: 0.019 vs 0.0086 s)
+        let symbolic = symbolic_cholesky(plan, order, SupernodalThreshold::FORCE_SUPERNODAL)?;
         // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
         // supernodal factorisation measured no faster on 2 cores (60 × 240 Stokes system:
         // 0.37–0.41 s sequential, 0.40–0.50 s parallel), so the second core stays free for

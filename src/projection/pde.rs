@@ -159,7 +159,8 @@ struct Scratch {
 #[inline]
 fn weight_at(wb: &LagrangeTriangle, wf: &DgField, c: usize, ct: &CellTables, q: usize) -> f64 {
     let phi = ct.phi_at(q);
-    if wf.components == 1 && wf.nodes_per_cell == phi.len() && wf.degree == wb.degree {
+    // a Lagrange field with as many nodes as the tables' basis has that basis
+    if wf.components == 1 && wf.nodes_per_cell == phi.len() {
         phi.iter().zip(wf.cell(c)).map(|(a, b)| a * b).sum()
     } else {
         let mut v = [0.0];

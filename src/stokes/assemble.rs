@@ -15,7 +15,7 @@ use super::element::{
     cell_load, cell_matrix_blocks, CellData, ElementTables, KernelParameters, StokesBlocks,
 };
 use super::spaces::StokesSpaces;
-use super::{StokesError, StokesInputs, StokesParameters};
+use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::DgField;
 use crate::linalg::ScatterPlan;
 use crate::mesh::Mesh;
@@ -53,14 +53,14 @@ struct Scratch {
     condensation: CondensationScratch,
 }
 
-/// The per-cell data of the element kernels.
+/// The per-cell data of the element kernels; `previous` is `u*` (load pass only).
 fn cell_data<'a>(
     mesh: &'a Mesh,
     spaces: &StokesSpaces,
     boundary: &BoundaryData,
-    inputs: &StokesInputs<'a>,
+    coefficients: &StokesCoefficients<'a>,
+    previous: Option<&'a DgField>,
     c: usize,
-    with_load: bool,
 ) -> CellData<'a> {
     let k = spaces.degree;
     let mut velocity_nodes = [[0; 4]; 3];
@@ -79,32 +79,14 @@ fn cell_data<'a>(
         velocity_nodes,
         pressure_nodes,
         free_slip,
-        density: inputs.density.cell(c),
-        viscosity: inputs.viscosity.cell(c),
-        previous_velocity: if with_load {
-            inputs.time_step.map(|t| t.previous_velocity.cell(c))
-        } else {
-            None
-        },
-    }
-}
-
-fn kernel_parameters<'a>(
-    params: &StokesParameters,
-    inputs: &StokesInputs<'a>,
-) -> KernelParameters<'a> {
-    KernelParameters {
-        alpha: params.penalty,
-        free_slip_penalty: params.free_slip_penalty,
-        dt: inputs.time_step.map(|t| t.dt),
-        gravity: inputs.gravity,
-        force: inputs.force,
+        density: coefficients.density.cell(c),
+        viscosity: coefficients.viscosity.cell(c),
+        previous_velocity: previous.map(|u| u.cell(c)),
     }
 }
 
 /// Computes the condensed matrix `S_K` and the matrix part (`Y`, `Z`) of the back-substitution
-/// record of every cell into `buffers` (resized on first use only). Uses `ρ`, `μ` and `Δt` of
-/// `inputs` only.
+/// record of every cell into `buffers` (resized on first use only).
 ///
 /// # Errors
 /// [`StokesError::LocalSolve`] with the cell whose local block is singular, or
@@ -115,7 +97,7 @@ pub fn condense_matrices(
     tables: &ElementTables,
     boundary: &BoundaryData,
     params: &StokesParameters,
-    inputs: &StokesInputs,
+    coefficients: &StokesCoefficients,
     buffers: &mut CellBuffers,
 ) -> Result<(), StokesError> {
     let template = StokesBlocks::new(spaces);
@@ -125,7 +107,13 @@ pub fn condense_matrices(
     buffers.condensed.resize(nc * nf * nf, 0.0);
     buffers.condensed_rhs.resize(nc * nf, 0.0);
     buffers.back.resize(nc * nb, 0.0);
-    let kernel = kernel_parameters(params, inputs);
+    let kernel = KernelParameters {
+        alpha: params.penalty,
+        free_slip_penalty: params.free_slip_penalty,
+        dt: coefficients.dt,
+        gravity: [0.0; 2],
+        force: None,
+    };
     buffers
         .condensed
         .par_chunks_mut(nf * nf)
@@ -138,7 +126,7 @@ pub fn condense_matrices(
                 condensation: CondensationScratch::default(),
             },
             |s, (c, (sk, bk))| {
-                let cell = cell_data(mesh, spaces, boundary, inputs, c, false);
+                let cell = cell_data(mesh, spaces, boundary, coefficients, None, c);
                 cell_matrix_blocks(tables, &cell, &kernel, &mut s.blocks);
                 condense_cell(&s.blocks, &mut s.condensation, sk, bk)
                     .map_err(|source| StokesError::LocalSolve { cell: c, source })?;
@@ -170,7 +158,19 @@ pub fn condense_loads(
     let template = StokesBlocks::new(spaces);
     let (nu, nl, nf) = (template.nu, template.nu + template.np, template.nf);
     let nb = back_substitution_len(&template);
-    let kernel = kernel_parameters(params, inputs);
+    let kernel = KernelParameters {
+        alpha: params.penalty,
+        free_slip_penalty: params.free_slip_penalty,
+        dt: inputs.time_step.map(|t| t.dt),
+        gravity: inputs.gravity,
+        force: inputs.force,
+    };
+    let coefficients = StokesCoefficients {
+        density: inputs.density,
+        viscosity: inputs.viscosity,
+        dt: kernel.dt,
+    };
+    let previous = inputs.time_step.map(|t| t.previous_velocity);
     buffers
         .condensed_rhs
         .par_chunks_mut(nf)
@@ -180,7 +180,7 @@ pub fn condense_loads(
         .try_for_each_init(
             || vec![0.0; nu],
             |q, (c, (rk, bk))| {
-                let cell = cell_data(mesh, spaces, boundary, inputs, c, true);
+                let cell = cell_data(mesh, spaces, boundary, &coefficients, previous, c);
                 cell_load(tables, &cell, &kernel, q);
                 condense_load(bk, nl, nf, q, rk);
                 if !rk.iter().all(|v| v.is_finite()) {

@@ -22,7 +22,7 @@ use super::assemble::{
 use super::bc::{BoundaryConditions, BoundaryData};
 use super::element::{CoefficientDegrees, ElementTables};
 use super::spaces::StokesSpaces;
-use super::{BackwardEuler, StokesCoefficients, StokesError, StokesInputs, StokesParameters};
+use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
 use crate::linalg::{Factorization, ScatterPlan, SymmetricSolver};
 use crate::mesh::Mesh;
@@ -346,17 +346,6 @@ impl StokesSolver {
             force: false,
         });
         let tables = self.tables.as_ref().expect("tables built above");
-        let zero_u = DgField::zeros(0, k, 2);
-        let inputs = StokesInputs {
-            density: coefficients.density,
-            viscosity: coefficients.viscosity,
-            time_step: coefficients.dt.map(|dt| BackwardEuler {
-                dt,
-                previous_velocity: &zero_u,
-            }),
-            gravity: [0.0; 2],
-            force: None,
-        };
         let start = Instant::now();
         condense_matrices(
             mesh,
@@ -364,7 +353,7 @@ impl StokesSolver {
             tables,
             &self.boundary,
             &self.params,
-            &inputs,
+            coefficients,
             &mut self.buffers,
         )?;
         let condensation_seconds = start.elapsed().as_secs_f64();
