@@ -403,8 +403,18 @@ pub(crate) fn symbolic_cholesky(
 /// ordering, elimination tree, supernodes) is done once, numeric factorisations reuse it and
 /// its buffers.
 pub struct SymmetricSolver {
+    /// Symbolic factorisation of the *permuted* lower triangle (identity ordering inside faer).
     symbolic: SymbolicCholesky<usize>,
+    /// Lower triangle of `P A Pᵀ` (the elimination order applied once, at analysis).
     pattern: SymbolicSparseColMat<usize>,
+    /// `order[new] = old`: the elimination order.
+    order: Vec<usize>,
+    /// `source[k]`: index into the plan's values of entry `k` of `pattern`.
+    source: Vec<usize>,
+    /// Values of `pattern` (gathered from the plan's values at each factorisation).
+    permuted: Vec<f64>,
+    /// Right-hand sides in the elimination order.
+    permuted_rhs: Vec<f64>,
     kind: Factorization,
     l_values: Vec<f64>,
     mem: MemBuffer,
@@ -446,7 +456,53 @@ impl SymmetricSolver {
         // faer's automatic choice takes the simplicial factorisation for the systems of the
         // 15 × 60 case, which measured 2.2× slower than the supernodal one (Stokes, 14 k
         // unknowns: 0.019 vs 0.0086 s)
-        let symbolic = symbolic_cholesky(plan, order, SupernodalThreshold::FORCE_SUPERNODAL)?;
+        // The elimination order is applied once here: the lower triangle of `P A Pᵀ` is
+        // gathered straight from the plan's values at each factorisation, so faer (identity
+        // ordering) need not permute the whole matrix every time (`perf`: ≈ 5 % of a
+        // 60 × 240 step in `permute_self_adjoint_to_unsorted`).
+        let order: Vec<usize> = match order {
+            Some(o) => {
+                let mut seen = vec![false; plan.num_dofs];
+                if o.len() != plan.num_dofs
+                    || !o.iter().all(|&d| d < seen.len() && !std::mem::replace(&mut seen[d], true))
+                {
+                    return Err(LinalgError::Factorization(format!(
+                        "ordering of length {} is not a permutation of {} unknowns",
+                        o.len(),
+                        plan.num_dofs
+                    )));
+                }
+                o.to_vec()
+            }
+            None => {
+                let amd = symbolic_cholesky(plan, None, SupernodalThreshold::FORCE_SIMPLICIAL)?;
+                match amd.perm() {
+                    Some(p) => p.arrays().0.to_vec(),
+                    None => (0..plan.num_dofs).collect(),
+                }
+            }
+        };
+        let (pattern, source) = permuted_triangle(plan, &order, true);
+        let kind = match kind {
+            Factorization::Ldlt { signs } => Factorization::Ldlt {
+                signs: order.iter().map(|&old| signs[old]).collect(),
+            },
+            k => k,
+        };
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+            ..Default::default()
+        };
+        // with the identity ordering faer's symbolic analysis reads its input as the upper
+        // triangle, whatever `side` says: give it the upper triangle of `P A Pᵀ`
+        let upper = permuted_triangle(plan, &order, false).0;
+        let symbolic = factorize_symbolic_cholesky(
+            upper.as_ref(),
+            Side::Upper,
+            SymmetricOrdering::Identity,
+            params,
+        )
+        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
         // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
         // supernodal factorisation measured no faster on 2 cores (60 × 240 Stokes system:
         // 0.37–0.41 s sequential, 0.40–0.50 s parallel), so the second core stays free for
@@ -459,17 +515,14 @@ impl SymmetricSolver {
         ]);
         let mem =
             MemBuffer::try_new(req).map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-        let pattern = SymbolicSparseColMat::new_checked(
-            plan.num_dofs,
-            plan.num_dofs,
-            plan.col_ptr.clone(),
-            None,
-            plan.row_idx.clone(),
-        );
         Ok(SymmetricSolver {
             l_values: vec![0.0; symbolic.len_val()],
             symbolic,
+            permuted: vec![0.0; source.len()],
+            permuted_rhs: Vec::new(),
             pattern,
+            order,
+            source,
             kind,
             mem,
             par,
@@ -485,7 +538,10 @@ impl SymmetricSolver {
 
     /// Numeric factorisation of the matrix with this pattern and `values`.
     pub fn factor(&mut self, values: &[f64]) -> Result<(), LinalgError> {
-        let a = SparseColMatRef::new(self.pattern.as_ref(), values);
+        for (p, &k) in self.permuted.iter_mut().zip(&self.source) {
+            *p = values[k];
+        }
+        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.permuted);
         let stack = MemStack::new(&mut self.mem);
         self.factored = false;
         match &self.kind {
@@ -630,10 +686,18 @@ impl SymmetricSolver {
         assert!(self.factored, "solve before a successful factorisation");
         let n = self.pattern.nrows();
         assert_eq!(rhs.len(), n * ncols);
+        let mut work = std::mem::take(&mut self.permuted_rhs);
+        work.resize(2 * n, 0.0);
         for chunk in 0..ncols.div_ceil(2) {
             let c0 = 2 * chunk;
             let c1 = (c0 + 2).min(ncols);
-            let sub = MatMut::from_column_major_slice_mut(&mut rhs[c0 * n..c1 * n], n, c1 - c0);
+            for c in c0..c1 {
+                let (src, dst) = (&rhs[c * n..(c + 1) * n], &mut work[(c - c0) * n..]);
+                for (new, &old) in self.order.iter().enumerate() {
+                    dst[new] = src[old];
+                }
+            }
+            let sub = MatMut::from_column_major_slice_mut(&mut work[..(c1 - c0) * n], n, c1 - c0);
             let stack = MemStack::new(&mut self.mem);
             match &self.kind {
                 Factorization::Cholesky => LltRef::new(&self.symbolic, &self.l_values)
@@ -641,8 +705,54 @@ impl SymmetricSolver {
                 Factorization::Ldlt { .. } => LdltRef::new(&self.symbolic, &self.l_values)
                     .solve_in_place_with_conj(Conj::No, sub, self.par, stack),
             }
+            for c in c0..c1 {
+                let (src, dst) = (&work[(c - c0) * n..(c - c0 + 1) * n], &mut rhs[c * n..]);
+                for (new, &old) in self.order.iter().enumerate() {
+                    dst[old] = src[new];
+                }
+            }
         }
+        self.permuted_rhs = work;
     }
+}
+
+/// The lower (`lower`) or upper triangle of `P A Pᵀ` for the plan's (symmetric, both-triangle)
+/// pattern and the order `order[new] = old`, plus for each of its entries the index of the plan
+/// value it takes.
+fn permuted_triangle(
+    plan: &ScatterPlan,
+    order: &[usize],
+    lower: bool,
+) -> (SymbolicSparseColMat<usize>, Vec<usize>) {
+    let n = plan.num_dofs;
+    let mut inverse = vec![0usize; n];
+    for (new, &old) in order.iter().enumerate() {
+        inverse[old] = new;
+    }
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    col_ptr.push(0);
+    let mut row_idx = Vec::with_capacity(plan.nnz() / 2 + n);
+    let mut source = Vec::with_capacity(plan.nnz() / 2 + n);
+    let mut column: Vec<(usize, usize)> = Vec::new();
+    for (new_col, &old_col) in order.iter().enumerate() {
+        column.clear();
+        for k in plan.col_ptr[old_col]..plan.col_ptr[old_col + 1] {
+            let new_row = inverse[plan.row_idx[k]];
+            if (lower && new_row >= new_col) || (!lower && new_row <= new_col) {
+                column.push((new_row, k));
+            }
+        }
+        column.sort_unstable();
+        for &(r, k) in &column {
+            row_idx.push(r);
+            source.push(k);
+        }
+        col_ptr.push(row_idx.len());
+    }
+    (
+        SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx),
+        source,
+    )
 }
 
 #[cfg(test)]
