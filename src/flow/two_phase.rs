@@ -491,23 +491,17 @@ impl TwoPhase {
         let du = &self.state.du;
         let mesh = &self.mesh;
         let basis = &self.basis;
-        let n = self.particles.len();
-        let mut increments = vec![0.0; 2 * n];
-        increments
-            .par_chunks_mut(2)
-            .zip(
-                self.particles
-                    .x
-                    .par_iter()
-                    .zip(self.particles.cell.par_iter()),
-            )
-            .for_each(|(inc, (x, c))| du.eval(mesh, basis, *c as usize, *x, inc));
         let slots = self.slots;
-        let old_inc = self.particles.property(slots.increment).to_vec();
-        let up = self.particles.property_mut(slots.velocity);
+        // one pass, in place: no per-step buffers (fresh pages cost more than the update)
+        let (x, cell, up, inc) = self
+            .particles
+            .split_two_properties_mut(slots.velocity, slots.increment);
         up.par_chunks_mut(2)
-            .zip(increments.par_chunks(2).zip(old_inc.par_chunks(2)))
-            .for_each(|(u, (d, od))| {
+            .zip(inc.par_chunks_mut(2))
+            .zip(x.par_iter().zip(cell.par_iter()))
+            .for_each(|((u, od), (x, c))| {
+                let mut d = [0.0; 2];
+                du.eval(mesh, basis, *c as usize, *x, &mut d);
                 for k in 0..2 {
                     u[k] += if step == 1 {
                         d[k]
@@ -515,10 +509,8 @@ impl TwoPhase {
                         theta * d[k] + (1.0 - theta) * od[k]
                     };
                 }
+                od.copy_from_slice(&d);
             });
-        self.particles
-            .property_mut(slots.increment)
-            .copy_from_slice(&increments);
     }
 
     /// `½ ∫ ρ_h |u_h|²` with the current fields.

@@ -64,6 +64,7 @@ pub struct SaddleFactor {
     /// Cholesky factor of `S` (`m × m`).
     ls: Vec<f64>,
     tmp: Vec<f64>,
+    tmp2: Vec<f64>,
 }
 
 impl SaddleFactor {
@@ -109,6 +110,65 @@ impl SaddleFactor {
         }
         cholesky_in_place(&mut self.ls, m, tol)?;
         Ok(())
+    }
+
+    /// The first `n` columns of `K⁻¹` into `z` (row-major `(n + m) × n`): `A⁻¹ − W S⁻¹ Wᵀ`
+    /// above `S⁻¹ Wᵀ`, with `W = A⁻¹ B`, from the explicit inverses of `L` and of `S` — the
+    /// same matrix as `n` calls of [`SaddleFactor::solve_in_place`] on unit vectors, at a
+    /// fraction of the cost. `Bᵀ` times the upper block vanishes to round-off, as for a solve.
+    pub fn velocity_columns_of_inverse(&mut self, z: &mut [f64]) {
+        let (n, m) = (self.n, self.m);
+        let l = &self.l;
+        // L⁻¹ (lower triangular) in tmp2
+        self.tmp2.clear();
+        self.tmp2.resize(n * n, 0.0);
+        let linv = &mut self.tmp2;
+        for j in 0..n {
+            linv[j * n + j] = 1.0 / l[j * n + j];
+            for i in j + 1..n {
+                let mut s = 0.0;
+                for k in j..i {
+                    s += l[i * n + k] * linv[k * n + j];
+                }
+                linv[i * n + j] = -s / l[i * n + i];
+            }
+        }
+        // S⁻¹ (m × m) from its Cholesky factor
+        self.tmp.resize((n + m).max(m * m + m), 0.0);
+        let (sinv, col) = self.tmp.split_at_mut(m * m);
+        for c in 0..m {
+            col[..m].iter_mut().for_each(|v| *v = 0.0);
+            col[c] = 1.0;
+            cholesky_solve_in_place(&self.ls, m, &mut col[..m]);
+            for r in 0..m {
+                sinv[r * m + c] = col[r];
+            }
+        }
+        let w = &self.ainv_b;
+        // lower block S⁻¹ Wᵀ
+        for r in 0..m {
+            for j in 0..n {
+                let mut v = 0.0;
+                for c in 0..m {
+                    v += sinv[r * m + c] * w[j * m + c];
+                }
+                z[(n + r) * n + j] = v;
+            }
+        }
+        // upper block A⁻¹ − W (S⁻¹ Wᵀ), A⁻¹ = L⁻ᵀ L⁻¹ (symmetric)
+        for i in 0..n {
+            for j in i..n {
+                let mut a = 0.0;
+                for k in j..n {
+                    a += linv[k * n + i] * linv[k * n + j];
+                }
+                for c in 0..m {
+                    a -= w[i * m + c] * z[(n + c) * n + j];
+                }
+                z[i * n + j] = a;
+                z[j * n + i] = a;
+            }
+        }
     }
 
     /// Solves `K [x; y] = [r; s]` in place (`rhs = [r (n); s (m)]`).
@@ -170,6 +230,37 @@ mod tests {
         for c in 0..m {
             let v: f64 = (0..n).map(|i| b[i * m + c] * x[i]).sum();
             assert!((v - rhs0[n + c]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn explicit_inverse_columns_match_solves() {
+        let (n, m) = (5, 2);
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = 1.0 / (1.0 + i as f64 + j as f64) + if i == j { 2.0 } else { 0.0 };
+            }
+        }
+        let b = vec![1.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1.0, -1.0, 0.5, 0.3];
+        let mut f = SaddleFactor::default();
+        f.factor(&a, &b, n, m, 1e-14).unwrap();
+        let mut z = vec![0.0; (n + m) * n];
+        f.velocity_columns_of_inverse(&mut z);
+        for col in 0..n {
+            let mut e = vec![0.0; n + m];
+            e[col] = 1.0;
+            f.solve_in_place(&mut e);
+            for i in 0..n + m {
+                assert!((z[i * n + col] - e[i]).abs() < 1e-14, "{i} {col}");
+            }
+        }
+        // Bᵀ Z_uu = 0: the constraint rows hold for every column
+        for c in 0..m {
+            for col in 0..n {
+                let v: f64 = (0..n).map(|i| b[i * m + c] * z[i * n + col]).sum();
+                assert!(v.abs() < 1e-14);
+            }
         }
     }
 

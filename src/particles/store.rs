@@ -87,6 +87,22 @@ impl Particles {
     pub fn split_property_mut(&mut self, id: PropertyId) -> (&[[f64; 2]], &[u32], &mut [f64]) {
         (&self.x, &self.cell, &mut self.props[id.0].data)
     }
+    /// Positions, host cells and two distinct properties mutably at once.
+    ///
+    /// # Panics
+    /// If `a == b`.
+    pub fn split_two_properties_mut(
+        &mut self,
+        a: PropertyId,
+        b: PropertyId,
+    ) -> (&[[f64; 2]], &[u32], &mut [f64], &mut [f64]) {
+        assert_ne!(a.0, b.0, "two distinct properties");
+        let (lo, hi, swap) = if a.0 < b.0 { (a.0, b.0, false) } else { (b.0, a.0, true) };
+        let (head, tail) = self.props.split_at_mut(hi);
+        let (pa, pb) = (&mut head[lo].data, &mut tail[0].data);
+        let (pa, pb) = if swap { (pb, pa) } else { (pa, pb) };
+        (&self.x, &self.cell, pa, pb)
+    }
     /// Particles of cell `c` (valid after [`Particles::sort_by_cell`]).
     ///
     /// # Panics

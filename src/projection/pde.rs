@@ -420,11 +420,16 @@ impl PdeProjection {
                     }
                     if zeta != 0.0 {
                         let dphi = &ct.dphi[q * n..(q + 1) * n];
+                        let mut grad = [[0.0; 2]; MAX_BASIS];
                         for i in 0..n {
-                            let gi = geo.push_gradient(dphi[i]);
+                            grad[i] = geo.push_gradient(dphi[i]);
+                        }
+                        let zw = zeta * w;
+                        for i in 0..n {
+                            let gi = grad[i];
                             for j in 0..n {
-                                let gj = geo.push_gradient(dphi[j]);
-                                s.a[i * n + j] += zeta * w * (gi[0] * gj[0] + gi[1] * gj[1]);
+                                let gj = grad[j];
+                                s.a[i * n + j] += zw * (gi[0] * gj[0] + gi[1] * gj[1]);
                             }
                         }
                     }

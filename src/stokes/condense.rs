@@ -56,15 +56,8 @@ pub fn condense_cell(
     scratch.column.resize(nl, 0.0);
     let (y_mat, rest) = back.split_at_mut(nl * nf);
     let z_mat = &mut rest[..nl * nu];
-    // Z = A_S⁻¹ [I; 0]: n_u local solves
-    for col in 0..nu {
-        scratch.column.iter_mut().for_each(|v| *v = 0.0);
-        scratch.column[col] = 1.0;
-        scratch.saddle.solve_in_place(&mut scratch.column);
-        for i in 0..nl {
-            z_mat[i * nu + col] = scratch.column[i];
-        }
-    }
+    // Z = A_S⁻¹ [I; 0], from the explicit inverses of the factors
+    scratch.saddle.velocity_columns_of_inverse(z_mat);
     // Y = A_S⁻¹ G_S = Z G (the pressure rows of G_S are zero)
     for i in 0..nl {
         let y_row = &mut y_mat[i * nf..(i + 1) * nf];
