@@ -304,8 +304,8 @@ impl TwoPhase {
             .map_err(proj_err)?;
         times.add(Phase::ProjectDensity, t.elapsed().as_secs_f64());
 
-        // 3. momentum projection, concurrently with 5a. the Stokes matrix (assembly and
-        //    factorisation need ρ^{n+1} and μ only; the single-threaded factorisations of the
+        // 5a. the Stokes matrix (needs ρ^{n+1} and μ only), then 3. the momentum projection
+        //    concurrently with its factorisation (the single-threaded factorisations of the
         //    two global systems then run on the two cores at once)
         let rho_stokes = match self.params.stokes_density {
             StokesDensity::New => &density.field,
@@ -323,17 +323,18 @@ impl TwoPhase {
         let mesh = &self.mesh;
         let stokes = &mut self.stokes;
         let momentum_projection = &mut self.momentum_projection;
-        let (prepared, (momentum, momentum_seconds)) = rayon::join(
-            || {
-                stokes.prepare(
-                    mesh,
-                    &StokesCoefficients {
-                        density: rho_stokes,
-                        viscosity: &mu,
-                        dt: Some(dt),
-                    },
-                )
+        // the Stokes matrix is assembled on both cores first, so that its sequential
+        // factorisation (the longest single task of the step) starts as early as possible
+        let assembled = stokes.assemble_matrix(
+            mesh,
+            &StokesCoefficients {
+                density: rho_stokes,
+                viscosity: &mu,
+                dt: Some(dt),
             },
+        );
+        let (prepared, (momentum, momentum_seconds)) = rayon::join(
+            || assembled.and_then(|()| stokes.factor_matrix()),
             || {
                 let t = Instant::now();
                 let out = momentum_projection.project(

@@ -110,6 +110,8 @@ struct Prepared {
     condensation_seconds: f64,
     scatter_seconds: f64,
     factorisation_seconds: f64,
+    /// The numeric factorisation of the assembled matrix is done (or not needed: reuse).
+    factored: bool,
 }
 
 fn mesh_summary(mesh: &Mesh) -> String {
@@ -322,6 +324,21 @@ impl StokesSolver {
         mesh: &Mesh,
         coefficients: &StokesCoefficients,
     ) -> Result<(), StokesError> {
+        self.assemble_matrix(mesh, coefficients)?;
+        self.factor_matrix()
+    }
+
+    /// The first half of [`StokesSolver::prepare`]: element blocks, condensation and scatter
+    /// of the matrix (rayon over cells), without the sequential numeric factorisation, so that
+    /// a caller can run [`StokesSolver::factor_matrix`] concurrently with other work.
+    ///
+    /// # Errors
+    /// As [`StokesSolver::prepare`], without the factorisation.
+    pub fn assemble_matrix(
+        &mut self,
+        mesh: &Mesh,
+        coefficients: &StokesCoefficients,
+    ) -> Result<(), StokesError> {
         self.prepared = None;
         self.check_mesh(mesh)?;
         let nc = mesh.num_cells();
@@ -360,23 +377,38 @@ impl StokesSolver {
         let start = Instant::now();
         scatter_matrix(&self.plan, &self.buffers, &self.boundary, &mut self.values);
         let scatter_seconds = start.elapsed().as_secs_f64();
-        let mut factorisation_seconds = 0.0;
-        if self.params.reuse.is_none() {
-            let start = Instant::now();
-            self.linear
-                .factor(&self.values)
-                .map_err(StokesError::Factorization)?;
-            self.factorisations += 1;
-            factorisation_seconds = start.elapsed().as_secs_f64();
-        }
         self.prepared = Some(Prepared {
             dt: coefficients.dt,
             density_degree: coefficients.density.degree,
             viscosity_degree: coefficients.viscosity.degree,
             condensation_seconds,
             scatter_seconds,
-            factorisation_seconds,
+            factorisation_seconds: 0.0,
+            factored: self.params.reuse.is_some(),
         });
+        Ok(())
+    }
+
+    /// The second half of [`StokesSolver::prepare`]: the numeric factorisation of the matrix
+    /// assembled by [`StokesSolver::assemble_matrix`] (nothing with a reuse policy, whose
+    /// solve decides).
+    ///
+    /// # Errors
+    /// [`StokesError::NotPrepared`] without an assembled matrix; a failed factorisation.
+    pub fn factor_matrix(&mut self) -> Result<(), StokesError> {
+        let Some(prepared) = self.prepared.as_mut() else {
+            return Err(StokesError::NotPrepared);
+        };
+        if !prepared.factored {
+            let start = Instant::now();
+            if let Err(e) = self.linear.factor(&self.values) {
+                self.prepared = None;
+                return Err(StokesError::Factorization(e));
+            }
+            self.factorisations += 1;
+            prepared.factorisation_seconds = start.elapsed().as_secs_f64();
+            prepared.factored = true;
+        }
         Ok(())
     }
 
@@ -419,6 +451,9 @@ impl StokesSolver {
         check_field(inputs.density, "density", 1, nc)?;
         if let Some(ts) = inputs.time_step {
             check_field(ts.previous_velocity, "previous_velocity", 2, nc)?;
+        }
+        if self.prepared.as_ref().is_some_and(|p| !p.factored) {
+            self.factor_matrix()?;
         }
         let prepared = self.prepared.take().filter(|p| {
             p.dt == inputs.time_step.map(|t| t.dt)
