@@ -464,7 +464,9 @@ impl SymmetricSolver {
             Some(o) => {
                 let mut seen = vec![false; plan.num_dofs];
                 if o.len() != plan.num_dofs
-                    || !o.iter().all(|&d| d < seen.len() && !std::mem::replace(&mut seen[d], true))
+                    || !o
+                        .iter()
+                        .all(|&d| d < seen.len() && !std::mem::replace(&mut seen[d], true))
                 {
                     return Err(LinalgError::Factorization(format!(
                         "ordering of length {} is not a permutation of {} unknowns",

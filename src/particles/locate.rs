@@ -178,7 +178,10 @@ impl Tracker {
             // fraction t of the remaining displacement at which each facet plane is reached
             let cv = mesh.cells[cell];
             let fg = mesh.facet_geometry(cell);
-            let mut t_exit = f64::INFINITY;
+            // the earliest facet reached before the end of the move, compared as fractions
+            // h/rate without dividing (rate > 0): most moves end in their cell, where no
+            // division is needed at all
+            let (mut h_exit, mut rate_exit) = (1.0, 1.0);
             let mut j_exit = usize::MAX;
             for j in 0..3 {
                 let n = fg[j].normal;
@@ -187,17 +190,18 @@ impl Tracker {
                     continue;
                 }
                 let p = mesh.vertices[cv[(j + 1) % 3] as usize];
-                let h = n[0] * (p[0] - x[0]) + n[1] * (p[1] - x[1]);
-                let t = (h / rate).max(0.0);
-                if t < t_exit {
-                    t_exit = t;
+                let h = (n[0] * (p[0] - x[0]) + n[1] * (p[1] - x[1])).max(0.0);
+                if h * rate_exit < h_exit * rate {
+                    h_exit = h;
+                    rate_exit = rate;
                     j_exit = j;
                 }
             }
-            if t_exit >= 1.0 {
+            if j_exit == usize::MAX {
                 let x_end = [x[0] + d[0], x[1] + d[1]];
                 return TrackResult::Inside { cell, x: x_end };
             }
+            let t_exit = (h_exit / rate_exit).min(1.0);
             x = [x[0] + t_exit * d[0], x[1] + t_exit * d[1]];
             d = [(1.0 - t_exit) * d[0], (1.0 - t_exit) * d[1]];
             match mesh.neighbour(cell, j_exit) {

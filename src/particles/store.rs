@@ -11,6 +11,10 @@ struct Property {
     data: Vec<f64>,
 }
 
+/// Positions, host cells and two properties, the last two mutable
+/// ([`Particles::split_two_properties_mut`]).
+pub type TwoPropertiesMut<'a> = (&'a [[f64; 2]], &'a [u32], &'a mut [f64], &'a mut [f64]);
+
 /// Particles as parallel arrays. Invariant: `x[p]` lies in the closure of cell `cell[p]`.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Particles {
@@ -95,9 +99,13 @@ impl Particles {
         &mut self,
         a: PropertyId,
         b: PropertyId,
-    ) -> (&[[f64; 2]], &[u32], &mut [f64], &mut [f64]) {
+    ) -> TwoPropertiesMut<'_> {
         assert_ne!(a.0, b.0, "two distinct properties");
-        let (lo, hi, swap) = if a.0 < b.0 { (a.0, b.0, false) } else { (b.0, a.0, true) };
+        let (lo, hi, swap) = if a.0 < b.0 {
+            (a.0, b.0, false)
+        } else {
+            (b.0, a.0, true)
+        };
         let (head, tail) = self.props.split_at_mut(hi);
         let (pa, pb) = (&mut head[lo].data, &mut tail[0].data);
         let (pa, pb) = if swap { (pb, pa) } else { (pa, pb) };
