@@ -468,9 +468,9 @@ fn second_solve_reuses_symbolic_analysis() {
     assert!(diff <= 1e-12 * scale, "serial vs parallel: {diff:e}");
 }
 
-/// `prepare` (matrix and factorisation from ρ, μ, Δt) then `solve_prepared` (load) is the
-/// same computation as `solve`, bit for bit; a load without its matrix, or with another Δt,
-/// is refused.
+/// `prepare` (matrix and factorisation from ρ, μ, Δt) — or its two stages `assemble_matrix`
+/// and `factor_matrix` — then `solve_prepared` (load) is the same computation as `solve`, bit
+/// for bit; a load without its matrix, or with another Δt, is refused.
 #[test]
 fn prepared_matrix_then_load_equals_one_solve() {
     let (mesh, bcs) = periodic_channel([6, 12], 2.0);
@@ -517,6 +517,21 @@ fn prepared_matrix_then_load_equals_one_solve() {
         split.solve_prepared(&mesh, &inputs(1e-3)),
         Err(StokesError::NotPrepared)
     ));
+    // the staged preparation (assembly, then factorisation) is the same computation; a load
+    // after the assembly alone factorises on demand
+    assert!(matches!(
+        split.factor_matrix(),
+        Err(StokesError::NotPrepared)
+    ));
+    split.assemble_matrix(&mesh, &coefficients(1e-3)).unwrap();
+    split.factor_matrix().unwrap();
+    let staged = split.solve_prepared(&mesh, &inputs(1e-3)).unwrap();
+    assert_eq!(staged.velocity.values, reference.velocity.values);
+    assert_eq!(staged.facet_velocity, reference.facet_velocity);
+    split.assemble_matrix(&mesh, &coefficients(1e-3)).unwrap();
+    let lazy = split.solve_prepared(&mesh, &inputs(1e-3)).unwrap();
+    assert_eq!(lazy.velocity.values, reference.velocity.values);
+    assert_eq!(lazy.pressure.values, reference.pressure.values);
 }
 
 #[test]

@@ -241,4 +241,21 @@ mod tests {
             assert_eq!(p.property(id)[2 * q + 1], 10.0 * i);
         }
     }
+
+    #[test]
+    fn two_property_split_returns_them_in_the_order_asked() {
+        let mut p = Particles::new(1);
+        let a = p.add_property(1);
+        let b = p.add_property(2);
+        p.push([0.5, 0.5], 0);
+        for (first, second, dims) in [(a, b, (1, 2)), (b, a, (2, 1))] {
+            let (x, cell, u, v) = p.split_two_properties_mut(first, second);
+            assert_eq!((x.len(), cell.len()), (1, 1));
+            assert_eq!((u.len(), v.len()), dims);
+            u[0] += 1.0;
+            v[0] += 10.0;
+        }
+        assert_eq!(p.property(a), &[11.0]);
+        assert_eq!(p.property(b), &[11.0, 0.0]);
+    }
 }
