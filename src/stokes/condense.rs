@@ -48,7 +48,28 @@ pub fn condense_cell(
     condensed: &mut [f64],
     back: &mut [f64],
 ) -> Result<(), LinalgError> {
-    let (nu, np, nf) = (blocks.nu, blocks.np, blocks.nf);
+    // k = 1 with CG facet velocity at compile-time sizes (unrolled), otherwise run-time sizes
+    if (blocks.nu, blocks.np, blocks.nf) == (6, 1, 12) {
+        condense_sized::<6, 1, 12>(blocks, scratch, condensed, back)
+    } else {
+        condense_sized::<0, 0, 0>(blocks, scratch, condensed, back)
+    }
+}
+
+/// [`condense_cell`] with the sizes `(n_u, n_p, n_f)` fixed at compile time, or all `0`: read
+/// from `blocks`.
+#[inline(always)]
+fn condense_sized<const NU: usize, const NP: usize, const NF: usize>(
+    blocks: &StokesBlocks,
+    scratch: &mut CondensationScratch,
+    condensed: &mut [f64],
+    back: &mut [f64],
+) -> Result<(), LinalgError> {
+    let (nu, np, nf) = if NU == 0 {
+        (blocks.nu, blocks.np, blocks.nf)
+    } else {
+        (NU, NP, NF)
+    };
     let nl = nu + np;
     scratch
         .saddle
@@ -201,5 +222,42 @@ mod tests {
         for r in 0..nf {
             assert!((full[nl + r] - xbar[r]).abs() < 1e-12);
         }
+    }
+    /// The compile-time-size condensation (k = 1, CG facet velocity) equals the run-time-size
+    /// one bit for bit.
+    #[test]
+    fn sized_condensation_equals_runtime_size_condensation() {
+        let (nu, np, nf) = (6, 1, 12);
+        let mut b = StokesBlocks {
+            nu,
+            np,
+            nub: 6,
+            nf,
+            a: vec![0.0; nu * nu],
+            b: vec![0.0; nu * np],
+            g: vec![0.0; nu * nf],
+            bf: vec![0.0; nf * nf],
+            q: vec![0.0; nu],
+        };
+        for i in 0..nu {
+            for j in 0..nu {
+                b.a[i * nu + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
+            }
+            b.b[i] = (i as f64 - 2.5) * 0.3;
+            for c in 0..nf {
+                b.g[i * nf + c] = ((i * nf + c) as f64).sin();
+            }
+        }
+        for r in 0..nf {
+            b.bf[r * nf + r] = 3.0;
+        }
+        let nb = back_substitution_len(&b);
+        let (mut s1, mut s2) = (vec![0.0; nf * nf], vec![0.0; nf * nf]);
+        let (mut r1, mut r2) = (vec![0.0; nb], vec![0.0; nb]);
+        condense_cell(&b, &mut CondensationScratch::default(), &mut s1, &mut r1).unwrap();
+        condense_sized::<0, 0, 0>(&b, &mut CondensationScratch::default(), &mut s2, &mut r2)
+            .unwrap();
+        assert_eq!(s1, s2);
+        assert_eq!(r1, r2);
     }
 }

@@ -283,8 +283,78 @@ pub fn cell_matrix_blocks(
     params: &KernelParameters,
     blocks: &mut StokesBlocks,
 ) {
-    let n = tables.velocity.num_basis;
-    let np = tables.pressure.num_basis;
+    let (n, np, m) = (
+        tables.velocity.num_basis,
+        tables.pressure.num_basis,
+        tables.facet.num_facet_basis,
+    );
+    // k = 1 with compile-time sizes (loops unrolled, indices constant), any other degree with
+    // run-time sizes: the same code
+    if (n, np, m) == (3, 1, 2) {
+        matrix_blocks_sized(LinearSizes, tables, cell, params, blocks)
+    } else {
+        matrix_blocks_sized(RuntimeSizes { n, np, m }, tables, cell, params, blocks)
+    }
+}
+
+/// Local space sizes of the Stokes kernel: cell velocity basis `n`, cell pressure basis `np`,
+/// facet basis `m`.
+trait KernelSizes: Copy {
+    fn n(self) -> usize;
+    fn np(self) -> usize;
+    fn m(self) -> usize;
+}
+
+/// `k = 1`: P1 velocity, P0 pressure, P1 facet spaces, known to the compiler.
+#[derive(Clone, Copy)]
+struct LinearSizes;
+impl KernelSizes for LinearSizes {
+    #[inline(always)]
+    fn n(self) -> usize {
+        3
+    }
+    #[inline(always)]
+    fn np(self) -> usize {
+        1
+    }
+    #[inline(always)]
+    fn m(self) -> usize {
+        2
+    }
+}
+
+/// Any degree, sizes read at run time.
+#[derive(Clone, Copy)]
+struct RuntimeSizes {
+    n: usize,
+    np: usize,
+    m: usize,
+}
+impl KernelSizes for RuntimeSizes {
+    #[inline(always)]
+    fn n(self) -> usize {
+        self.n
+    }
+    #[inline(always)]
+    fn np(self) -> usize {
+        self.np
+    }
+    #[inline(always)]
+    fn m(self) -> usize {
+        self.m
+    }
+}
+
+#[inline(always)]
+fn matrix_blocks_sized<S: KernelSizes>(
+    sizes: S,
+    tables: &ElementTables,
+    cell: &CellData,
+    params: &KernelParameters,
+    blocks: &mut StokesBlocks,
+) {
+    let n = sizes.n();
+    let np = sizes.np();
     let (nu, nf, nub) = (2 * n, blocks.nf, blocks.nub);
     assert_eq!(blocks.nu, nu);
     assert_eq!(blocks.np, np);
@@ -328,7 +398,8 @@ pub fn cell_matrix_blocks(
     // ---- facet integrals ----
     let h = geo.diameter;
     let ft = &tables.facet;
-    let m = ft.num_facet_basis;
+    let m = sizes.m();
+    debug_assert_eq!(m, ft.num_facet_basis);
     for j in 0..3 {
         let fg = &cell.facets[j];
         let nrm = fg.normal;
@@ -498,6 +569,28 @@ mod tests {
                         );
                     }
                 }
+            }
+        }
+    }
+
+    /// The k = 1 kernel with compile-time sizes is the run-time-size kernel, bit for bit.
+    #[test]
+    fn linear_kernel_equals_runtime_size_kernel() {
+        for kind in [TraceKind::Continuous, TraceKind::Discontinuous] {
+            let (mesh, spaces) = setup(1, kind, Diagonal::Crossed);
+            let tables = ElementTables::new(1, coeffs(Some(0.1)), 4);
+            let (rho, mu) = ([1.0, 2.0, 3.0], [1.0, 0.5, 2.0]);
+            for c in 0..mesh.num_cells() {
+                let cd = cell_data(&mesh, &spaces, c, &rho, &mu, None);
+                let mut fast = StokesBlocks::new(&spaces);
+                let mut slow = StokesBlocks::new(&spaces);
+                cell_matrix_blocks(&tables, &cd, &params(Some(0.1), 1), &mut fast);
+                let sizes = RuntimeSizes { n: 3, np: 1, m: 2 };
+                matrix_blocks_sized(sizes, &tables, &cd, &params(Some(0.1), 1), &mut slow);
+                assert_eq!(fast.a, slow.a);
+                assert_eq!(fast.b, slow.b);
+                assert_eq!(fast.g, slow.g);
+                assert_eq!(fast.bf, slow.bf);
             }
         }
     }
