@@ -304,9 +304,7 @@ impl TwoPhase {
             .map_err(proj_err)?;
         times.add(Phase::ProjectDensity, t.elapsed().as_secs_f64());
 
-        // 5a. the Stokes matrix (needs ρ^{n+1} and μ only), then 3. the momentum projection
-        //    concurrently with its factorisation (the single-threaded factorisations of the
-        //    two global systems then run on the two cores at once)
+        // 5a. the Stokes matrix (needs ρ^{n+1} and μ only) and 3. the momentum projection
         let rho_stokes = match self.params.stokes_density {
             StokesDensity::New => &density.field,
             StokesDensity::Old => &self.state.rho,
@@ -323,8 +321,9 @@ impl TwoPhase {
         let mesh = &self.mesh;
         let stokes = &mut self.stokes;
         let momentum_projection = &mut self.momentum_projection;
-        // the Stokes matrix is assembled on both cores first, so that its sequential
-        // factorisation (the longest single task of the step) starts as early as possible
+        // The cell loops of both systems run on both cores first (Stokes matrix, then the
+        // momentum projection's local systems), so that the two sequential factorisations —
+        // the longest single tasks of the step — then run side by side on the two cores.
         let assembled = stokes.assemble_matrix(
             mesh,
             &StokesCoefficients {
@@ -333,23 +332,25 @@ impl TwoPhase {
                 dt: Some(dt),
             },
         );
+        let momentum_input = PdeProjectionInput {
+            particles: velocity_view,
+            dt,
+            old_integrals: &old_momentum,
+            advection,
+            cell_weight: Some((&self.basis, &density.field)),
+            facet_weight: Some(&density.facet_values),
+            dirichlet: None,
+        };
+        let t = Instant::now();
+        let momentum_assembled = momentum_projection.assemble(mesh, &momentum_input);
+        let momentum_assembly_seconds = t.elapsed().as_secs_f64();
         let (prepared, (momentum, momentum_seconds)) = rayon::join(
             || assembled.and_then(|()| stokes.factor_matrix()),
             || {
                 let t = Instant::now();
-                let out = momentum_projection.project(
-                    mesh,
-                    &PdeProjectionInput {
-                        particles: velocity_view,
-                        dt,
-                        old_integrals: &old_momentum,
-                        advection,
-                        cell_weight: Some((&self.basis, &density.field)),
-                        facet_weight: Some(&density.facet_values),
-                        dirichlet: None,
-                    },
-                );
-                (out, t.elapsed().as_secs_f64())
+                let out = momentum_assembled
+                    .and_then(|()| momentum_projection.solve_assembled(mesh, &momentum_input));
+                (out, momentum_assembly_seconds + t.elapsed().as_secs_f64())
             },
         );
         let stokes_err = |e: crate::stokes::StokesError| FlowError::Numerical {

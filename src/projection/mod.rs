@@ -75,6 +75,9 @@ pub enum ProjectionError {
         /// Cell index.
         cell: usize,
     },
+    /// `solve_assembled` without a preceding `assemble` for this mesh and input.
+    #[error("projection solve without a matching assembly")]
+    NotAssembled,
 }
 
 /// Particle Gram matrix `N_p` (`n × n`, row-major) and right sides `Q_p` (`n × dim`, row-major)

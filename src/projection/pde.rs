@@ -142,6 +142,16 @@ pub struct PdeProjection {
     values: Vec<f64>,
     reuse: Option<ReusePolicy>,
     last_solve: SolveInfo,
+    /// Right-hand sides of the last [`PdeProjection::assemble`], awaiting their solve.
+    assembled: Option<Assembled>,
+}
+
+/// What [`PdeProjection::assemble`] leaves for [`PdeProjection::solve_assembled`] (the matrix
+/// values stay in `PdeProjection::values`).
+struct Assembled {
+    rhs: Vec<f64>,
+    components: usize,
+    seconds: f64,
 }
 
 /// Per-thread scratch of the cell kernel.
@@ -218,6 +228,7 @@ impl PdeProjection {
             values: Vec::new(),
             reuse: None,
             last_solve: SolveInfo::default(),
+            assembled: None,
             basis,
             trace,
             cell_tables,
@@ -351,7 +362,8 @@ impl PdeProjection {
             });
     }
 
-    /// Solves one projection (algorithm.md §5.5) and returns the new fields.
+    /// Solves one projection (algorithm.md §5.5) and returns the new fields:
+    /// [`PdeProjection::assemble`] then [`PdeProjection::solve_assembled`].
     ///
     /// # Errors
     /// A cell with too few or degenerate particles, or a failed global factorisation.
@@ -360,6 +372,22 @@ impl PdeProjection {
         mesh: &Mesh,
         input: &PdeProjectionInput,
     ) -> Result<PdeProjectionOutput, ProjectionError> {
+        self.assemble(mesh, input)?;
+        self.solve_assembled(mesh, input)
+    }
+
+    /// The first half of [`PdeProjection::project`]: the local systems of every cell (rayon
+    /// over cells), their condensation and the scatter of the global matrix and right-hand
+    /// sides, kept for [`PdeProjection::solve_assembled`] with the same `input`.
+    ///
+    /// # Errors
+    /// An empty cell, or a singular local system (with its cell).
+    pub fn assemble(
+        &mut self,
+        mesh: &Mesh,
+        input: &PdeProjectionInput,
+    ) -> Result<(), ProjectionError> {
+        self.assembled = None;
         let t0 = Instant::now();
         let dim = input.particles.dim;
         let k = self.degree();
@@ -540,7 +568,46 @@ impl PdeProjection {
                 }
             }
         }
-        let t_assemble = t0.elapsed().as_secs_f64();
+        self.values = values;
+        self.assembled = Some(Assembled {
+            rhs,
+            components: dim,
+            seconds: t0.elapsed().as_secs_f64(),
+        });
+        Ok(())
+    }
+
+    /// The second half of [`PdeProjection::project`]: factorisation and solve of the global
+    /// system assembled by [`PdeProjection::assemble`] (called with the same `input`), back
+    /// substitution and the conservation check.
+    ///
+    /// # Errors
+    /// [`ProjectionError::NotAssembled`] without a matching assembly; a failed global
+    /// factorisation or a non-finite result.
+    pub fn solve_assembled(
+        &mut self,
+        mesh: &Mesh,
+        input: &PdeProjectionInput,
+    ) -> Result<PdeProjectionOutput, ProjectionError> {
+        let dim = input.particles.dim;
+        let Some(Assembled {
+            mut rhs,
+            components,
+            seconds: t_assemble,
+        }) = self.assembled.take()
+        else {
+            return Err(ProjectionError::NotAssembled);
+        };
+        if components != dim || mesh.num_cells() != self.plan.num_cells() {
+            return Err(ProjectionError::NotAssembled);
+        }
+        let k = self.degree();
+        let n = dim_pk(k);
+        let nfd = 3 * (k + 1);
+        let nl = n + 1;
+        let nc = mesh.num_cells();
+        let nd = self.trace.num_dofs;
+        let values = std::mem::take(&mut self.values);
         let (t_factor, t_solve) = match self.reuse {
             None => {
                 let t1 = Instant::now();
