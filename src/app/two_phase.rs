@@ -471,9 +471,11 @@ pub fn run_two_phase(
                     report.sparse_cells.0,
                     report.sparse_cells.1.unwrap_or(0)
                 );
+                // a hidden bar (stderr not a terminal, e.g. redirected to a log) drops its
+                // println: write the warning directly then
                 match &progress {
-                    Some(pb) => pb.println(msg),
-                    None => eprintln!("{msg}"),
+                    Some(pb) if !pb.is_hidden() => pb.println(msg),
+                    _ => eprintln!("{msg}"),
                 }
             }
             result.sparse_steps.0 += 1;
