@@ -105,24 +105,21 @@ impl DgField {
     pub fn integral(&self, mesh: &Mesh, tables: &CellTables) -> [f64; 2] {
         let n = self.nodes_per_cell;
         let nc = self.components;
-        (0..mesh.num_cells())
-            .into_par_iter()
-            .map(|c| {
-                let g = mesh.cell_geometry(c);
-                let v = self.cell(c);
-                let mut s = [0.0; 2];
-                for q in 0..tables.num_points() {
-                    let w = tables.weight(q, g);
-                    let phi = tables.phi_at(q);
-                    for i in 0..n {
-                        for comp in 0..nc.min(2) {
-                            s[comp] += w * phi[i] * v[i * nc + comp];
-                        }
+        super::cell_sum2(mesh.num_cells(), |c| {
+            let g = mesh.cell_geometry(c);
+            let v = self.cell(c);
+            let mut s = [0.0; 2];
+            for q in 0..tables.num_points() {
+                let w = tables.weight(q, g);
+                let phi = tables.phi_at(q);
+                for i in 0..n {
+                    for comp in 0..nc.min(2) {
+                        s[comp] += w * phi[i] * v[i * nc + comp];
                     }
                 }
-                s
-            })
-            .reduce(|| [0.0; 2], |a, b| [a[0] + b[0], a[1] + b[1]])
+            }
+            s
+        })
     }
 
     /// `‖u_h − u‖_{L²(Ω)}` summed over components, against an exact function, using `tables`
@@ -133,29 +130,26 @@ impl DgField {
     {
         let n = self.nodes_per_cell;
         let nc = self.components;
-        (0..mesh.num_cells())
-            .into_par_iter()
-            .map(|c| {
-                let g = mesh.cell_geometry(c);
-                let v = self.cell(c);
-                let mut s = 0.0;
-                let mut ex = [0.0; 4];
-                for q in 0..tables.num_points() {
-                    let x = g.to_physical(tables.rule.points[q]);
-                    exact(x, &mut ex[..nc]);
-                    let phi = tables.phi_at(q);
-                    for comp in 0..nc {
-                        let mut uh = 0.0;
-                        for i in 0..n {
-                            uh += phi[i] * v[i * nc + comp];
-                        }
-                        s += tables.weight(q, g) * (uh - ex[comp]).powi(2);
+        super::cell_sum(mesh.num_cells(), |c| {
+            let g = mesh.cell_geometry(c);
+            let v = self.cell(c);
+            let mut s = 0.0;
+            let mut ex = [0.0; 4];
+            for q in 0..tables.num_points() {
+                let x = g.to_physical(tables.rule.points[q]);
+                exact(x, &mut ex[..nc]);
+                let phi = tables.phi_at(q);
+                for comp in 0..nc {
+                    let mut uh = 0.0;
+                    for i in 0..n {
+                        uh += phi[i] * v[i * nc + comp];
                     }
+                    s += tables.weight(q, g) * (uh - ex[comp]).powi(2);
                 }
-                s
-            })
-            .sum::<f64>()
-            .sqrt()
+            }
+            s
+        })
+        .sqrt()
     }
 
     /// Smallest and largest nodal value over all dofs (component 0).

@@ -4,11 +4,13 @@
 pub mod basis;
 pub mod field;
 pub mod quadrature;
+pub mod reduce;
 pub mod tables;
 pub mod trace;
 
 pub use basis::{dim_pk, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
 pub use field::DgField;
 pub use quadrature::{gauss_legendre, IntervalRule, TriangleRule};
+pub use reduce::{cell_sum, cell_sum2};
 pub use tables::{CellTables, FacetTables};
 pub use trace::{TraceKind, TraceSpace};

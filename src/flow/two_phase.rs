@@ -520,26 +520,24 @@ impl TwoPhase {
         let n = self.basis.dim();
         let tables = &self.tables;
         let s = &self.state;
-        (0..self.mesh.num_cells())
-            .into_par_iter()
-            .map(|c| {
-                let g = self.mesh.cell_geometry(c);
-                let (r, u) = (s.rho.cell(c), s.velocity.cell(c));
-                let mut e = 0.0;
-                for q in 0..tables.num_points() {
-                    let phi = tables.phi_at(q);
-                    let mut rho = 0.0;
-                    let mut v = [0.0; 2];
-                    for i in 0..n {
-                        rho += phi[i] * r[i];
-                        v[0] += phi[i] * u[2 * i];
-                        v[1] += phi[i] * u[2 * i + 1];
-                    }
-                    e += tables.weight(q, g) * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
+        // a fixed-order sum: the logged energy is bit-identical across runs and restarts
+        crate::fem::cell_sum(self.mesh.num_cells(), |c| {
+            let g = self.mesh.cell_geometry(c);
+            let (r, u) = (s.rho.cell(c), s.velocity.cell(c));
+            let mut e = 0.0;
+            for q in 0..tables.num_points() {
+                let phi = tables.phi_at(q);
+                let mut rho = 0.0;
+                let mut v = [0.0; 2];
+                for i in 0..n {
+                    rho += phi[i] * r[i];
+                    v[0] += phi[i] * u[2 * i];
+                    v[1] += phi[i] * u[2 * i + 1];
                 }
-                e
-            })
-            .sum()
+                e += tables.weight(q, g) * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
+            }
+            e
+        })
     }
 
     /// Highest and lowest `y` of the mean-density contour of `ρ_h`: the bubble front and the

@@ -68,15 +68,12 @@ fn divergence_tables(velocity: &DgField) -> CellTables {
 /// `‖∇·u_h‖_{L²(Ω)}` of a 2-component DG field (exact quadrature).
 pub fn divergence_l2(mesh: &Mesh, velocity: &DgField) -> f64 {
     let tables = divergence_tables(velocity);
-    (0..mesh.num_cells())
-        .into_par_iter()
-        .map(|c| {
-            let mut s = 0.0;
-            divergence_at_points(mesh, &tables, velocity, c, |w, d| s += w * d * d);
-            s
-        })
-        .sum::<f64>()
-        .sqrt()
+    crate::fem::cell_sum(mesh.num_cells(), |c| {
+        let mut s = 0.0;
+        divergence_at_points(mesh, &tables, velocity, c, |w, d| s += w * d * d);
+        s
+    })
+    .sqrt()
 }
 
 /// `max_K max_x |∇·u_h|` over the points of a degree-2k rule (pointwise divergence monitor).
@@ -215,16 +212,12 @@ where
     let tables = CellTables::new(&basis, 2 * pressure.degree + 8);
     let area = mesh.area();
     let mean_h = pressure.integral(mesh, &tables)[0] / area;
-    let mean_exact = (0..mesh.num_cells())
-        .into_par_iter()
-        .map(|c| {
-            let g = mesh.cell_geometry(c);
-            (0..tables.num_points())
-                .map(|q| tables.weight(q, g) * exact(g.to_physical(tables.rule.points[q])))
-                .sum::<f64>()
-        })
-        .sum::<f64>()
-        / area;
+    let mean_exact = crate::fem::cell_sum(mesh.num_cells(), |c| {
+        let g = mesh.cell_geometry(c);
+        (0..tables.num_points())
+            .map(|q| tables.weight(q, g) * exact(g.to_physical(tables.rule.points[q])))
+            .sum::<f64>()
+    }) / area;
     pressure.l2_error(mesh, &tables, |x, out| {
         out[0] = exact(x) - mean_exact + mean_h;
     })
