@@ -41,6 +41,25 @@ fn periodic_channel(cells: [usize; 2], height: f64) -> (Mesh, BoundaryConditions
     (mesh, bcs)
 }
 
+/// Inputs of one Backward Euler step from `u*` = `us` under gravity (0, −1), no extra force.
+fn falling_step<'a>(
+    rho: &'a DgField,
+    mu: &'a DgField,
+    us: &'a DgField,
+    dt: f64,
+) -> StokesInputs<'a> {
+    StokesInputs {
+        density: rho,
+        viscosity: mu,
+        time_step: Some(BackwardEuler {
+            dt,
+            previous_velocity: us,
+        }),
+        gravity: [0.0, -1.0],
+        force: None,
+    }
+}
+
 /// `ρ` = 3 above the interface `y = interface(x)`, 1 below (DG P1), and `μ = ρ / 256`.
 fn two_fluid(mesh: &Mesh, interface: impl Fn(f64) -> f64 + Sync) -> (DgField, DgField) {
     let rho = DgField::interpolate(mesh, &LagrangeTriangle::new(1), 1, |x, o| {
@@ -407,19 +426,7 @@ fn second_solve_reuses_symbolic_analysis() {
     let (rb, mb) = (&rho_b, &mu_b);
     let solve = |solver: &mut StokesSolver, rho: &DgField, mu: &DgField| {
         solver
-            .solve(
-                &mesh,
-                &StokesInputs {
-                    density: rho,
-                    viscosity: mu,
-                    time_step: Some(BackwardEuler {
-                        dt: 1e-3,
-                        previous_velocity: &us,
-                    }),
-                    gravity: [0.0, -1.0],
-                    force: None,
-                },
-            )
+            .solve(&mesh, &falling_step(rho, mu, &us, 1e-3))
             .unwrap()
     };
     let mut solver = StokesSolver::new(&mesh, StokesParameters::new(1), &bcs).unwrap();
@@ -480,16 +487,7 @@ fn prepared_matrix_then_load_equals_one_solve() {
         o[0] = (3.0 * x[1]).sin();
         o[1] = 0.2 * x[0];
     });
-    let inputs = |dt: f64| StokesInputs {
-        density: &rho,
-        viscosity: &mu,
-        time_step: Some(BackwardEuler {
-            dt,
-            previous_velocity: &us,
-        }),
-        gravity: [0.0, -1.0],
-        force: None,
-    };
+    let inputs = |dt: f64| falling_step(&rho, &mu, &us, dt);
     let mut one = StokesSolver::new(&mesh, StokesParameters::new(1), &bcs).unwrap();
     let reference = one.solve(&mesh, &inputs(1e-3)).unwrap();
     let mut split = StokesSolver::new(&mesh, StokesParameters::new(1), &bcs).unwrap();
@@ -675,19 +673,7 @@ fn nested_dissection_beats_amd_on_the_crossed_periodic_mesh() {
         p.ordering = ordering;
         StokesSolver::new(&mesh, p, &bcs)
             .unwrap()
-            .solve(
-                &mesh,
-                &StokesInputs {
-                    density: &rho,
-                    viscosity: &mu,
-                    time_step: Some(BackwardEuler {
-                        dt: 1e-3,
-                        previous_velocity: &us,
-                    }),
-                    gravity: [0.0, -1.0],
-                    force: None,
-                },
-            )
+            .solve(&mesh, &falling_step(&rho, &mu, &us, 1e-3))
             .unwrap()
     };
     let (a, b) = (solve(Ordering::NestedDissection), solve(Ordering::Amd));

@@ -16,6 +16,15 @@ pub fn bar(steps: u64) -> ProgressBar {
     pb
 }
 
+/// Writes a message line above the bar, or straight to stderr when there is no bar or it is
+/// hidden (stderr not a terminal, e.g. redirected to a log: indicatif drops `println` then).
+pub fn message(progress: Option<&ProgressBar>, msg: &str) {
+    match progress {
+        Some(pb) if !pb.is_hidden() => pb.println(msg),
+        _ => eprintln!("{msg}"),
+    }
+}
+
 /// Peak resident set size of this process in bytes (Linux `VmHWM`), 0 if unknown.
 pub fn peak_rss_bytes() -> u64 {
     std::fs::read_to_string("/proc/self/status")

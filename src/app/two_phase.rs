@@ -471,12 +471,7 @@ pub fn run_two_phase(
                     report.sparse_cells.0,
                     report.sparse_cells.1.unwrap_or(0)
                 );
-                // a hidden bar (stderr not a terminal, e.g. redirected to a log) drops its
-                // println: write the warning directly then
-                match &progress {
-                    Some(pb) if !pb.is_hidden() => pb.println(msg),
-                    _ => eprintln!("{msg}"),
-                }
+                super::progress::message(progress.as_ref(), &msg);
             }
             result.sparse_steps.0 += 1;
             result.sparse_steps.1 = result.sparse_steps.1.max(report.sparse_cells.0);

@@ -10,26 +10,21 @@ const BLOCK: usize = 1024;
 
 /// `Σ_{c < n} f(c)` in a fixed order, computed in parallel.
 pub fn cell_sum<F: Fn(usize) -> f64 + Sync>(n: usize, f: F) -> f64 {
-    let partial: Vec<f64> = (0..n.div_ceil(BLOCK))
-        .into_par_iter()
-        .map(|b| (b * BLOCK..((b + 1) * BLOCK).min(n)).map(&f).sum::<f64>())
-        .collect();
-    partial.iter().sum()
+    cell_sum2(n, |c| [f(c), 0.0])[0]
 }
 
 /// [`cell_sum`] of a pair of values.
 pub fn cell_sum2<F: Fn(usize) -> [f64; 2] + Sync>(n: usize, f: F) -> [f64; 2] {
+    let add = |a: [f64; 2], v: [f64; 2]| [a[0] + v[0], a[1] + v[1]];
     let partial: Vec<[f64; 2]> = (0..n.div_ceil(BLOCK))
         .into_par_iter()
         .map(|b| {
             (b * BLOCK..((b + 1) * BLOCK).min(n))
                 .map(&f)
-                .fold([0.0; 2], |a, v| [a[0] + v[0], a[1] + v[1]])
+                .fold([0.0; 2], add)
         })
         .collect();
-    partial
-        .iter()
-        .fold([0.0; 2], |a, v| [a[0] + v[0], a[1] + v[1]])
+    partial.into_iter().fold([0.0; 2], add)
 }
 
 #[cfg(test)]

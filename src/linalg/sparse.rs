@@ -360,6 +360,27 @@ pub enum Factorization {
     },
 }
 
+/// `inverse[old] = new` of the elimination order `order[new] = old`, which must be a
+/// permutation of `0..n`.
+fn inverse_permutation(order: &[usize], n: usize) -> Result<Vec<usize>, LinalgError> {
+    if order.len() != n {
+        return Err(LinalgError::Factorization(format!(
+            "ordering of length {} for {n} unknowns",
+            order.len()
+        )));
+    }
+    let mut inverse = vec![usize::MAX; n];
+    for (new, &old) in order.iter().enumerate() {
+        if old >= n || inverse[old] != usize::MAX {
+            return Err(LinalgError::Factorization(
+                "ordering is not a permutation".into(),
+            ));
+        }
+        inverse[old] = new;
+    }
+    Ok(inverse)
+}
+
 /// Symbolic Cholesky structure of the plan's pattern for the elimination order `order`
 /// (`order[new] = old`; `None`: AMD) with the given supernodal/simplicial choice.
 pub(crate) fn symbolic_cholesky(
@@ -370,23 +391,7 @@ pub(crate) fn symbolic_cholesky(
     let inverse: Vec<usize>;
     let ordering = match order {
         Some(fwd) => {
-            if fwd.len() != plan.num_dofs {
-                return Err(LinalgError::Factorization(format!(
-                    "ordering of length {} for {} unknowns",
-                    fwd.len(),
-                    plan.num_dofs
-                )));
-            }
-            let mut inv = vec![usize::MAX; fwd.len()];
-            for (new, &old) in fwd.iter().enumerate() {
-                if old >= inv.len() || inv[old] != usize::MAX {
-                    return Err(LinalgError::Factorization(
-                        "ordering is not a permutation".into(),
-                    ));
-                }
-                inv[old] = new;
-            }
-            inverse = inv;
+            inverse = inverse_permutation(fwd, plan.num_dofs)?;
             SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(fwd, &inverse, fwd.len()))
         }
         None => SymmetricOrdering::Amd,
@@ -461,21 +466,7 @@ impl SymmetricSolver {
         // ordering) need not permute the whole matrix every time (`perf`: ≈ 5 % of a
         // 60 × 240 step in `permute_self_adjoint_to_unsorted`).
         let order: Vec<usize> = match order {
-            Some(o) => {
-                let mut seen = vec![false; plan.num_dofs];
-                if o.len() != plan.num_dofs
-                    || !o
-                        .iter()
-                        .all(|&d| d < seen.len() && !std::mem::replace(&mut seen[d], true))
-                {
-                    return Err(LinalgError::Factorization(format!(
-                        "ordering of length {} is not a permutation of {} unknowns",
-                        o.len(),
-                        plan.num_dofs
-                    )));
-                }
-                o.to_vec()
-            }
+            Some(o) => o.to_vec(),
             None => {
                 let amd = symbolic_cholesky(plan, None, SupernodalThreshold::FORCE_SIMPLICIAL)?;
                 match amd.perm() {
@@ -484,7 +475,8 @@ impl SymmetricSolver {
                 }
             }
         };
-        let (pattern, source) = permuted_triangle(plan, &order, true);
+        let inverse = inverse_permutation(&order, plan.num_dofs)?;
+        let (pattern, source) = permuted_triangle(plan, &order, &inverse, true);
         let kind = match kind {
             Factorization::Ldlt { signs } => Factorization::Ldlt {
                 signs: order.iter().map(|&old| signs[old]).collect(),
@@ -497,7 +489,7 @@ impl SymmetricSolver {
         };
         // with the identity ordering faer's symbolic analysis reads its input as the upper
         // triangle, whatever `side` says: give it the upper triangle of `P A Pᵀ`
-        let upper = permuted_triangle(plan, &order, false).0;
+        let upper = permuted_triangle(plan, &order, &inverse, false).0;
         let symbolic = factorize_symbolic_cholesky(
             upper.as_ref(),
             Side::Upper,
@@ -719,18 +711,15 @@ impl SymmetricSolver {
 }
 
 /// The lower (`lower`) or upper triangle of `P A Pᵀ` for the plan's (symmetric, both-triangle)
-/// pattern and the order `order[new] = old`, plus for each of its entries the index of the plan
-/// value it takes.
+/// pattern and the order `order[new] = old` (`inverse[old] = new`), plus for each of its
+/// entries the index of the plan value it takes.
 fn permuted_triangle(
     plan: &ScatterPlan,
     order: &[usize],
+    inverse: &[usize],
     lower: bool,
 ) -> (SymbolicSparseColMat<usize>, Vec<usize>) {
     let n = plan.num_dofs;
-    let mut inverse = vec![0usize; n];
-    for (new, &old) in order.iter().enumerate() {
-        inverse[old] = new;
-    }
     let mut col_ptr = Vec::with_capacity(n + 1);
     col_ptr.push(0);
     let mut row_idx = Vec::with_capacity(plan.nnz() / 2 + n);

@@ -607,12 +607,11 @@ impl PdeProjection {
         let nl = n + 1;
         let nc = mesh.num_cells();
         let nd = self.trace.num_dofs;
-        let values = std::mem::take(&mut self.values);
         let (t_factor, t_solve) = match self.reuse {
             None => {
                 let t1 = Instant::now();
                 self.solver
-                    .factor(&values)
+                    .factor(&self.values)
                     .map_err(|e| ProjectionError::Solver(e.to_string()))?;
                 let t_factor = t1.elapsed().as_secs_f64();
                 let t2 = Instant::now();
@@ -626,13 +625,12 @@ impl PdeProjection {
             Some(policy) => {
                 let info = self
                     .solver
-                    .solve_reusing(&self.plan, &values, &mut rhs, dim, &policy)
+                    .solve_reusing(&self.plan, &self.values, &mut rhs, dim, &policy)
                     .map_err(|e| ProjectionError::Solver(e.to_string()))?;
                 self.last_solve = info;
                 (info.factor_seconds, info.solve_seconds)
             }
         };
-        self.values = values;
         let facet_values = rhs;
         let t3 = Instant::now();
         // back-substitution: [ψ; λ] = z − Y ψ̄_K

@@ -130,15 +130,18 @@ pub fn condense_matrices(
                 cell_matrix_blocks(tables, &cell, &kernel, &mut s.blocks);
                 condense_cell(&s.blocks, &mut s.condensation, sk, bk)
                     .map_err(|source| StokesError::LocalSolve { cell: c, source })?;
-                if !sk.iter().all(|v| v.is_finite()) {
-                    return Err(StokesError::NonFinite {
-                        cell: c,
-                        what: "condensed block",
-                    });
-                }
-                Ok(())
+                all_finite(sk, c, "condensed block")
             },
         )
+}
+
+/// [`StokesError::NonFinite`] naming `cell` and `what` unless every value is finite.
+fn all_finite(values: &[f64], cell: usize, what: &'static str) -> Result<(), StokesError> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(StokesError::NonFinite { cell, what })
+    }
 }
 
 /// Computes the load `Q_S` of every cell and condenses it (`s_K`, and `A_S⁻¹ Q_S` in the
@@ -183,13 +186,7 @@ pub fn condense_loads(
                 let cell = cell_data(mesh, spaces, boundary, &coefficients, previous, c);
                 cell_load(tables, &cell, &kernel, q);
                 condense_load(bk, nl, nf, q, rk);
-                if !rk.iter().all(|v| v.is_finite()) {
-                    return Err(StokesError::NonFinite {
-                        cell: c,
-                        what: "condensed load",
-                    });
-                }
-                Ok(())
+                all_finite(rk, c, "condensed load")
             },
         )
 }

@@ -152,17 +152,7 @@ mod tests {
     fn condensation_matches_monolithic_solve() {
         let (nu, np, nf) = (4, 1, 3);
         let nl = nu + np;
-        let mut b = StokesBlocks {
-            nu,
-            np,
-            nub: 2,
-            nf,
-            a: vec![0.0; nu * nu],
-            b: vec![0.0; nu * np],
-            g: vec![0.0; nu * nf],
-            bf: vec![0.0; nf * nf],
-            q: vec![0.0; nu],
-        };
+        let mut b = StokesBlocks::zeros(nu, np, 2, nf);
         for i in 0..nu {
             for j in 0..nu {
                 b.a[i * nu + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };
@@ -223,22 +213,13 @@ mod tests {
             assert!((full[nl + r] - xbar[r]).abs() < 1e-12);
         }
     }
+
     /// The compile-time-size condensation (k = 1, CG facet velocity) equals the run-time-size
     /// one bit for bit.
     #[test]
     fn sized_condensation_equals_runtime_size_condensation() {
         let (nu, np, nf) = (6, 1, 12);
-        let mut b = StokesBlocks {
-            nu,
-            np,
-            nub: 6,
-            nf,
-            a: vec![0.0; nu * nu],
-            b: vec![0.0; nu * np],
-            g: vec![0.0; nu * nf],
-            bf: vec![0.0; nf * nf],
-            q: vec![0.0; nu],
-        };
+        let mut b = StokesBlocks::zeros(nu, np, 6, nf);
         for i in 0..nu {
             for j in 0..nu {
                 b.a[i * nu + j] = 1.0 / (1.0 + (i + j) as f64) + if i == j { 2.0 } else { 0.0 };

@@ -183,10 +183,17 @@ pub struct StokesBlocks {
 impl StokesBlocks {
     /// Zeroed blocks sized for `spaces`.
     pub fn new(spaces: &StokesSpaces) -> Self {
-        let nu = spaces.cell_velocity_dim();
-        let np = spaces.cell_pressure_dim();
-        let nub = spaces.cell_facet_velocity_dim();
-        let nf = spaces.condensed_local_dim();
+        Self::zeros(
+            spaces.cell_velocity_dim(),
+            spaces.cell_pressure_dim(),
+            spaces.cell_facet_velocity_dim(),
+            spaces.condensed_local_dim(),
+        )
+    }
+
+    /// Zeroed blocks for `n_u` cell velocity, `n_p` cell pressure, `n_ū` facet velocity and
+    /// `n_f` facet unknowns.
+    pub fn zeros(nu: usize, np: usize, nub: usize, nf: usize) -> Self {
         StokesBlocks {
             nu,
             np,
@@ -288,73 +295,33 @@ pub fn cell_matrix_blocks(
         tables.pressure.num_basis,
         tables.facet.num_facet_basis,
     );
-    // k = 1 with compile-time sizes (loops unrolled, indices constant), any other degree with
+    // k = 1 at compile-time sizes (loops unrolled, indices constant), any other degree at
     // run-time sizes: the same code
     if (n, np, m) == (3, 1, 2) {
-        matrix_blocks_sized(LinearSizes, tables, cell, params, blocks)
+        matrix_blocks_sized::<3, 1, 2>(tables, cell, params, blocks)
     } else {
-        matrix_blocks_sized(RuntimeSizes { n, np, m }, tables, cell, params, blocks)
+        matrix_blocks_sized::<0, 0, 0>(tables, cell, params, blocks)
     }
 }
 
-/// Local space sizes of the Stokes kernel: cell velocity basis `n`, cell pressure basis `np`,
-/// facet basis `m`.
-trait KernelSizes: Copy {
-    fn n(self) -> usize;
-    fn np(self) -> usize;
-    fn m(self) -> usize;
-}
-
-/// `k = 1`: P1 velocity, P0 pressure, P1 facet spaces, known to the compiler.
-#[derive(Clone, Copy)]
-struct LinearSizes;
-impl KernelSizes for LinearSizes {
-    #[inline(always)]
-    fn n(self) -> usize {
-        3
-    }
-    #[inline(always)]
-    fn np(self) -> usize {
-        1
-    }
-    #[inline(always)]
-    fn m(self) -> usize {
-        2
-    }
-}
-
-/// Any degree, sizes read at run time.
-#[derive(Clone, Copy)]
-struct RuntimeSizes {
-    n: usize,
-    np: usize,
-    m: usize,
-}
-impl KernelSizes for RuntimeSizes {
-    #[inline(always)]
-    fn n(self) -> usize {
-        self.n
-    }
-    #[inline(always)]
-    fn np(self) -> usize {
-        self.np
-    }
-    #[inline(always)]
-    fn m(self) -> usize {
-        self.m
-    }
-}
-
+/// [`cell_matrix_blocks`] with the sizes (cell velocity basis `N`, cell pressure basis `NP`,
+/// facet basis `M`) fixed at compile time, or all `0`: read from `tables`.
 #[inline(always)]
-fn matrix_blocks_sized<S: KernelSizes>(
-    sizes: S,
+fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
     tables: &ElementTables,
     cell: &CellData,
     params: &KernelParameters,
     blocks: &mut StokesBlocks,
 ) {
-    let n = sizes.n();
-    let np = sizes.np();
+    let (n, np, m) = if N == 0 {
+        (
+            tables.velocity.num_basis,
+            tables.pressure.num_basis,
+            tables.facet.num_facet_basis,
+        )
+    } else {
+        (N, NP, M)
+    };
     let (nu, nf, nub) = (2 * n, blocks.nf, blocks.nub);
     assert_eq!(blocks.nu, nu);
     assert_eq!(blocks.np, np);
@@ -398,7 +365,6 @@ fn matrix_blocks_sized<S: KernelSizes>(
     // ---- facet integrals ----
     let h = geo.diameter;
     let ft = &tables.facet;
-    let m = sizes.m();
     debug_assert_eq!(m, ft.num_facet_basis);
     for j in 0..3 {
         let fg = &cell.facets[j];
@@ -585,8 +551,7 @@ mod tests {
                 let mut fast = StokesBlocks::new(&spaces);
                 let mut slow = StokesBlocks::new(&spaces);
                 cell_matrix_blocks(&tables, &cd, &params(Some(0.1), 1), &mut fast);
-                let sizes = RuntimeSizes { n: 3, np: 1, m: 2 };
-                matrix_blocks_sized(sizes, &tables, &cd, &params(Some(0.1), 1), &mut slow);
+                matrix_blocks_sized::<0, 0, 0>(&tables, &cd, &params(Some(0.1), 1), &mut slow);
                 assert_eq!(fast.a, slow.a);
                 assert_eq!(fast.b, slow.b);
                 assert_eq!(fast.g, slow.g);
