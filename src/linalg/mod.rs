@@ -3,11 +3,12 @@
 //! symbolic analysis is reused (design.md §4). No other layer names faer types.
 
 pub mod dense;
+mod factor;
 pub mod ordering;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
-pub use ordering::{nested_dissection, Ordering};
+pub use ordering::{dissect, nested_dissection, Dissection, Ordering};
 pub use sparse::{
     Constraints, Factorization, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };

@@ -24,9 +24,24 @@ const LEAF_SIZE: usize = 16;
 /// Cuts tried per split (the gaps between distinct coordinates nearest the median).
 const MAX_CANDIDATES: usize = 12;
 
+/// A nested-dissection elimination order and the sizes of its top-level split.
+#[derive(Clone, Debug)]
+pub struct Dissection {
+    /// `order[new] = old`.
+    pub order: Vec<usize>,
+    /// `[first half, second half, separator]` sizes of the top-level split (the order lists
+    /// the first half, then the second, then the separator); `None` if the graph was not split.
+    pub top: Option<[usize; 3]>,
+}
+
 /// Elimination order `order[new] = old` by geometric nested dissection of the plan's graph;
 /// `cell_points[c]` is a point of cell `c` (its centroid).
 pub fn nested_dissection(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Vec<usize> {
+    dissect(plan, cell_points).order
+}
+
+/// [`nested_dissection`] with the sizes of its top-level split.
+pub fn dissect(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Dissection {
     let n = plan.num_dofs();
     let nd = plan.local_dim();
     let mut point = vec![[0.0f64; 2]; n];
@@ -63,6 +78,7 @@ pub fn nested_dissection(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Vec<us
     let mut label = vec![0u32; n];
     let mut next_label = 1u32;
     let mut order = Vec::with_capacity(n);
+    let mut top = None;
     let mut stack = vec![Task::Split((0..n).collect())];
     // explicit stack: a part is split into [first, second, separator], emitted in that order
     while let Some(task) = stack.pop() {
@@ -149,12 +165,15 @@ pub fn nested_dissection(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Vec<us
                 second.push(d);
             }
         }
+        if order.is_empty() && stack.is_empty() {
+            top = Some([first.len(), second.len(), separator.len()]);
+        }
         stack.push(Task::Emit(separator));
         stack.push(Task::Split(second));
         stack.push(Task::Split(first));
     }
     debug_assert_eq!(order.len(), n);
-    order
+    Dissection { order, top }
 }
 
 enum Task {

@@ -1,17 +1,14 @@
 //! Fixed sparsity patterns with precomputed scatter positions, and sparse symmetric solvers
 //! (faer LLᵀ / LDLᵀ) whose symbolic analysis is done once per pattern.
 
+use super::factor::{DirectFactor, SplitFactor, SOLVE_COLUMNS};
 use super::LinalgError;
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, LltRef, SymbolicCholesky,
-    SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMat, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
+use faer::sparse::{SymbolicSparseColMat, SymbolicSparseColMatRef};
+use faer::{MatMut, Side};
 
 /// Column-compressed pattern of an assembled (condensed) system plus, for every cell, the index
 /// into the value array of each entry of its local `d × d` matrix.
@@ -404,28 +401,24 @@ pub(crate) fn symbolic_cholesky(
         .map_err(|e| LinalgError::Factorization(format!("{e:?}")))
 }
 
-/// A sparse symmetric direct solver for one [`ScatterPlan`]: the symbolic analysis (AMD
-/// ordering, elimination tree, supernodes) is done once, numeric factorisations reuse it and
-/// its buffers.
+/// A sparse symmetric direct solver for one [`ScatterPlan`]: the symbolic analysis (ordering,
+/// elimination tree, supernodes) is done once, numeric factorisations reuse it and its
+/// buffers. With a nested-dissection order the matrix is split at the top separator and its
+/// two halves are factored side by side ([`super::factor::SplitFactor`]).
 pub struct SymmetricSolver {
-    /// Symbolic factorisation of the *permuted* lower triangle (identity ordering inside faer).
-    symbolic: SymbolicCholesky<usize>,
-    /// Lower triangle of `P A Pᵀ` (the elimination order applied once, at analysis).
-    pattern: SymbolicSparseColMat<usize>,
     /// `order[new] = old`: the elimination order.
     order: Vec<usize>,
-    /// `source[k]`: index into the plan's values of entry `k` of `pattern`.
-    source: Vec<usize>,
-    /// Values of `pattern` (gathered from the plan's values at each factorisation).
-    permuted: Vec<f64>,
+    engine: Engine,
     /// Right-hand sides in the elimination order.
     permuted_rhs: Vec<f64>,
-    kind: Factorization,
-    l_values: Vec<f64>,
-    mem: MemBuffer,
-    par: Par,
     factored: bool,
     age: usize,
+}
+
+/// The numeric factorisation of `P A Pᵀ`.
+enum Engine {
+    Whole(Box<DirectFactor>),
+    Split(Box<SplitFactor>),
 }
 
 impl SymmetricSolver {
@@ -445,22 +438,30 @@ impl SymmetricSolver {
         match ordering {
             super::Ordering::Amd => Self::analyse_ordered(plan, kind, None),
             super::Ordering::NestedDissection => {
-                let order = super::nested_dissection(plan, cell_points);
-                Self::analyse_ordered(plan, kind, Some(&order))
+                let dissection = super::dissect(plan, cell_points);
+                Self::analyse_split(plan, kind, Some(&dissection.order), dissection.top)
             }
         }
     }
 
     /// Symbolic analysis with a given elimination order (`order[new] = old`, e.g. from
-    /// [`super::nested_dissection`]); `None` is AMD.
+    /// [`super::nested_dissection`]); `None` is AMD. The matrix is factored whole.
     pub fn analyse_ordered(
         plan: &ScatterPlan,
         kind: Factorization,
         order: Option<&[usize]>,
     ) -> Result<Self, LinalgError> {
-        // faer's automatic choice takes the simplicial factorisation for the systems of the
-        // 15 × 60 case, which measured 2.2× slower than the supernodal one (Stokes, 14 k
-        // unknowns: 0.019 vs 0.0086 s)
+        Self::analyse_split(plan, kind, order, None)
+    }
+
+    /// [`SymmetricSolver::analyse_ordered`], splitting the ordered matrix into halves of
+    /// `top = [n₁, n₂, n_S]` unknowns when that pays (a dissection's top-level split).
+    pub fn analyse_split(
+        plan: &ScatterPlan,
+        kind: Factorization,
+        order: Option<&[usize]>,
+        top: Option<[usize; 3]>,
+    ) -> Result<Self, LinalgError> {
         // The elimination order is applied once here: the lower triangle of `P A Pᵀ` is
         // gathered straight from the plan's values at each factorisation, so faer (identity
         // ordering) need not permute the whole matrix every time (`perf`: ≈ 5 % of a
@@ -476,102 +477,50 @@ impl SymmetricSolver {
             }
         };
         let inverse = inverse_permutation(&order, plan.num_dofs)?;
-        let (pattern, source) = permuted_triangle(plan, &order, &inverse, true);
-        let kind = match kind {
-            Factorization::Ldlt { signs } => Factorization::Ldlt {
-                signs: order.iter().map(|&old| signs[old]).collect(),
-            },
-            k => k,
+        let (pattern, source) = permuted_lower(plan, &order, &inverse);
+        let signs: Option<Vec<i8>> = match kind {
+            Factorization::Ldlt { signs } => Some(order.iter().map(|&old| signs[old]).collect()),
+            Factorization::Cholesky => None,
         };
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-            ..Default::default()
+        let split = match top {
+            Some(sizes) => SplitFactor::new(pattern.as_ref(), &source, signs.as_deref(), sizes)?,
+            None => None,
         };
-        // with the identity ordering faer's symbolic analysis reads its input as the upper
-        // triangle, whatever `side` says: give it the upper triangle of `P A Pᵀ`
-        let upper = permuted_triangle(plan, &order, &inverse, false).0;
-        let symbolic = factorize_symbolic_cholesky(
-            upper.as_ref(),
-            Side::Upper,
-            SymmetricOrdering::Identity,
-            params,
-        )
-        .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-        // Sequential faer kernels: on this project's 2-D condensed systems faer's parallel
-        // supernodal factorisation measured no faster on 2 cores (60 × 240 Stokes system:
-        // 0.37–0.41 s sequential, 0.40–0.50 s parallel), so the second core stays free for
-        // the cell loops and for the factorisation of another system run concurrently.
-        let par = Par::Seq;
-        let req = StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            symbolic.factorize_numeric_ldlt_scratch::<f64>(par, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(2, par),
-        ]);
-        let mem =
-            MemBuffer::try_new(req).map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
+        let engine = match split {
+            Some(split) => Engine::Split(Box::new(split)),
+            None => Engine::Whole(Box::new(DirectFactor::new(pattern, source, signs)?)),
+        };
         Ok(SymmetricSolver {
-            l_values: vec![0.0; symbolic.len_val()],
-            symbolic,
-            permuted: vec![0.0; source.len()],
-            permuted_rhs: Vec::new(),
-            pattern,
             order,
-            source,
-            kind,
-            mem,
-            par,
+            engine,
+            permuted_rhs: Vec::new(),
             factored: false,
             age: 0,
         })
     }
 
+    /// `[n₁, n₂, n_S]` when the matrix is factored as two halves and a separator.
+    pub fn split_sizes(&self) -> Option<[usize; 3]> {
+        match &self.engine {
+            Engine::Whole(_) => None,
+            Engine::Split(f) => Some(f.sizes()),
+        }
+    }
+
     /// Number of stored entries of the factor.
     pub fn factor_nnz(&self) -> usize {
-        self.symbolic.len_val()
+        match &self.engine {
+            Engine::Whole(f) => f.factor_nnz(),
+            Engine::Split(f) => f.factor_nnz(),
+        }
     }
 
     /// Numeric factorisation of the matrix with this pattern and `values`.
     pub fn factor(&mut self, values: &[f64]) -> Result<(), LinalgError> {
-        for (p, &k) in self.permuted.iter_mut().zip(&self.source) {
-            *p = values[k];
-        }
-        let a = SparseColMatRef::new(self.pattern.as_ref(), &self.permuted);
-        let stack = MemStack::new(&mut self.mem);
         self.factored = false;
-        match &self.kind {
-            Factorization::Cholesky => {
-                self.symbolic
-                    .factorize_numeric_llt::<f64>(
-                        &mut self.l_values,
-                        a,
-                        Side::Lower,
-                        LltRegularization {
-                            dynamic_regularization_delta: 0.0,
-                            dynamic_regularization_epsilon: 0.0,
-                        },
-                        self.par,
-                        stack,
-                        Default::default(),
-                    )
-                    .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-            }
-            Factorization::Ldlt { signs } => {
-                self.symbolic
-                    .factorize_numeric_ldlt::<f64>(
-                        &mut self.l_values,
-                        a,
-                        Side::Lower,
-                        LdltRegularization {
-                            dynamic_regularization_signs: Some(signs),
-                            dynamic_regularization_delta: 1e-12,
-                            dynamic_regularization_epsilon: 1e-15,
-                        },
-                        self.par,
-                        stack,
-                        Default::default(),
-                    )
-                    .map_err(|e| LinalgError::Factorization(format!("{e:?}")))?;
-            }
+        match &mut self.engine {
+            Engine::Whole(f) => f.factor(values)?,
+            Engine::Split(f) => f.factor(values)?,
         }
         self.factored = true;
         Ok(())
@@ -678,13 +627,12 @@ impl SymmetricSolver {
     /// If [`SymmetricSolver::factor`] has not succeeded.
     pub fn solve_in_place(&mut self, rhs: &mut [f64], ncols: usize) {
         assert!(self.factored, "solve before a successful factorisation");
-        let n = self.pattern.nrows();
+        let n = self.order.len();
         assert_eq!(rhs.len(), n * ncols);
         let mut work = std::mem::take(&mut self.permuted_rhs);
-        work.resize(2 * n, 0.0);
-        for chunk in 0..ncols.div_ceil(2) {
-            let c0 = 2 * chunk;
-            let c1 = (c0 + 2).min(ncols);
+        work.resize(SOLVE_COLUMNS * n, 0.0);
+        for c0 in (0..ncols).step_by(SOLVE_COLUMNS) {
+            let c1 = (c0 + SOLVE_COLUMNS).min(ncols);
             for c in c0..c1 {
                 let (src, dst) = (&rhs[c * n..(c + 1) * n], &mut work[(c - c0) * n..]);
                 for (new, &old) in self.order.iter().enumerate() {
@@ -692,12 +640,9 @@ impl SymmetricSolver {
                 }
             }
             let sub = MatMut::from_column_major_slice_mut(&mut work[..(c1 - c0) * n], n, c1 - c0);
-            let stack = MemStack::new(&mut self.mem);
-            match &self.kind {
-                Factorization::Cholesky => LltRef::new(&self.symbolic, &self.l_values)
-                    .solve_in_place_with_conj(Conj::No, sub, self.par, stack),
-                Factorization::Ldlt { .. } => LdltRef::new(&self.symbolic, &self.l_values)
-                    .solve_in_place_with_conj(Conj::No, sub, self.par, stack),
+            match &mut self.engine {
+                Engine::Whole(f) => f.solve_in_place(sub),
+                Engine::Split(f) => f.solve_in_place(sub),
             }
             for c in c0..c1 {
                 let (src, dst) = (&work[(c - c0) * n..(c - c0 + 1) * n], &mut rhs[c * n..]);
@@ -710,14 +655,13 @@ impl SymmetricSolver {
     }
 }
 
-/// The lower (`lower`) or upper triangle of `P A Pᵀ` for the plan's (symmetric, both-triangle)
-/// pattern and the order `order[new] = old` (`inverse[old] = new`), plus for each of its
-/// entries the index of the plan value it takes.
-fn permuted_triangle(
+/// The lower triangle of `P A Pᵀ` for the plan's (symmetric, both-triangle) pattern and the
+/// order `order[new] = old` (`inverse[old] = new`), plus for each of its entries the index of
+/// the plan value it takes.
+fn permuted_lower(
     plan: &ScatterPlan,
     order: &[usize],
     inverse: &[usize],
-    lower: bool,
 ) -> (SymbolicSparseColMat<usize>, Vec<usize>) {
     let n = plan.num_dofs;
     let mut col_ptr = Vec::with_capacity(n + 1);
@@ -729,7 +673,7 @@ fn permuted_triangle(
         column.clear();
         for k in plan.col_ptr[old_col]..plan.col_ptr[old_col + 1] {
             let new_row = inverse[plan.row_idx[k]];
-            if (lower && new_row >= new_col) || (!lower && new_row <= new_col) {
+            if new_row >= new_col {
                 column.push((new_row, k));
             }
         }

@@ -193,13 +193,13 @@ impl PdeProjection {
         let trace = TraceSpace::discontinuous(mesh, k);
         let nfd = trace.dofs_per_cell;
         let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
-        let order = Some(crate::linalg::nested_dissection(
+        let solver = SymmetricSolver::analyse_with(
             &plan,
+            Factorization::Cholesky,
+            crate::linalg::Ordering::NestedDissection,
             &mesh.cell_centroids(),
-        ));
-        let solver =
-            SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, order.as_deref())
-                .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        )
+        .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
         let n = basis.dim();
         let mut unit_weights = vec![0.0; nc * n];
