@@ -17,6 +17,7 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::linalg::cholesky::llt::factor::LltRegularization;
 use faer::linalg::solvers::{Lblt, Llt, SolveCore};
+use faer::linalg::triangular_solve;
 use faer::sparse::linalg::cholesky::supernodal::{SupernodalLdltRef, SupernodalLltRef};
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, LltRef, SymbolicCholesky,
@@ -69,6 +70,8 @@ pub(crate) struct DirectFactor {
     signs: Option<Vec<i8>>,
     l_values: Vec<f64>,
     mem: MemBuffer,
+    /// Scratch of the partial substitutions.
+    tmp: Vec<f64>,
 }
 
 impl DirectFactor {
@@ -114,6 +117,7 @@ impl DirectFactor {
             source,
             signs,
             mem,
+            tmp: Vec::new(),
         })
     }
 
@@ -187,29 +191,142 @@ impl DirectFactor {
         }
     }
 
-    /// `L_SS D_S L_SSᵀ` (`L_SS L_SSᵀ` for Cholesky) of the trailing rows and columns
-    /// `start..` of the factor: the Schur complement of the leading block.
-    fn trailing_schur(&self, start: usize) -> Mat<f64> {
+    /// Supernode `s`: first column, values (diagonal block on top) and the rows below it.
+    fn supernode(&self, s: usize) -> (usize, MatRef<'_, f64>, &[usize]) {
         let SymbolicCholeskyRaw::Supernodal(sym) = self.symbolic.raw() else {
             unreachable!("the symbolic analysis forces the supernodal factorisation")
         };
+        if self.signs.is_some() {
+            let node = SupernodalLdltRef::new(sym, &self.l_values).supernode(s);
+            (node.start(), node.val(), node.pattern())
+        } else {
+            let node = SupernodalLltRef::new(sym, &self.l_values).supernode(s);
+            (node.start(), node.val(), node.pattern())
+        }
+    }
+
+    fn n_supernodes(&self) -> usize {
+        match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Supernodal(sym) => sym.n_supernodes(),
+            SymbolicCholeskyRaw::Simplicial(_) => unreachable!("supernodal factorisation"),
+        }
+    }
+
+    /// Forward substitution through the columns `..limit` only: with `L = [L₁₁ 0; L₂₁ L₂₂]`
+    /// split at `limit`, `x₁ ← L₁₁⁻¹ x₁` and `x₂ ← x₂ − L₂₁ x₁`.
+    fn forward_leading(&mut self, mut x: MatMut<'_, f64>, limit: usize) {
+        let k = x.ncols();
+        let unit = self.signs.is_some();
+        let mut tmp = std::mem::take(&mut self.tmp);
+        for s in 0..self.n_supernodes() {
+            let (begin, val, below) = self.supernode(s);
+            if begin >= limit {
+                break;
+            }
+            let size = val.ncols();
+            let w = size.min(limit - begin);
+            let top = val.submatrix(0, 0, w, w);
+            let mut x_top = x.as_mut().subrows_mut(begin, w);
+            if unit {
+                triangular_solve::solve_unit_lower_triangular_in_place(
+                    top,
+                    x_top.as_mut(),
+                    Par::Seq,
+                );
+            } else {
+                triangular_solve::solve_lower_triangular_in_place(top, x_top.as_mut(), Par::Seq);
+            }
+            // rows below the solved columns: the rest of the diagonal block, then `below`
+            let rows = val.nrows() - w;
+            tmp.clear();
+            tmp.resize(rows * k, 0.0);
+            let mut t = MatMut::from_column_major_slice_mut(&mut tmp, rows, k);
+            faer::linalg::matmul::matmul(
+                t.as_mut(),
+                Accum::Replace,
+                val.submatrix(w, 0, rows, w),
+                x.as_ref().subrows(begin, w),
+                1.0,
+                Par::Seq,
+            );
+            for j in 0..k {
+                for r in 0..size - w {
+                    x[(begin + w + r, j)] -= t[(r, j)];
+                }
+                for (r, &row) in below.iter().enumerate() {
+                    x[(row, j)] -= t[(size - w + r, j)];
+                }
+            }
+        }
+        self.tmp = tmp;
+    }
+
+    /// Backward substitution through the columns `..limit` only, the rows `limit..` of `x`
+    /// being given: `x₁ ← L₁₁⁻ᵀ (D₁⁻¹ x₁ − L₂₁ᵀ x₂)` (no `D₁⁻¹` for Cholesky).
+    fn backward_leading(&mut self, mut x: MatMut<'_, f64>, limit: usize) {
+        let k = x.ncols();
+        let unit = self.signs.is_some();
+        let mut tmp = std::mem::take(&mut self.tmp);
+        let n_super = self.n_supernodes();
+        for s in (0..n_super).rev() {
+            let (begin, val, below) = self.supernode(s);
+            if begin >= limit {
+                continue;
+            }
+            let size = val.ncols();
+            let w = size.min(limit - begin);
+            if unit {
+                for j in 0..k {
+                    for c in 0..w {
+                        x[(begin + c, j)] /= val[(c, c)];
+                    }
+                }
+            }
+            let rows = val.nrows() - w;
+            tmp.clear();
+            tmp.resize(rows * k, 0.0);
+            let mut t = MatMut::from_column_major_slice_mut(&mut tmp, rows, k);
+            for j in 0..k {
+                for r in 0..size - w {
+                    t[(r, j)] = x[(begin + w + r, j)];
+                }
+                for (r, &row) in below.iter().enumerate() {
+                    t[(size - w + r, j)] = x[(row, j)];
+                }
+            }
+            let mut x_top = x.as_mut().subrows_mut(begin, w);
+            faer::linalg::matmul::matmul(
+                x_top.as_mut(),
+                Accum::Add,
+                val.submatrix(w, 0, rows, w).transpose(),
+                t.as_ref(),
+                -1.0,
+                Par::Seq,
+            );
+            let top = val.submatrix(0, 0, w, w).transpose();
+            if unit {
+                triangular_solve::solve_unit_upper_triangular_in_place(top, x_top, Par::Seq);
+            } else {
+                triangular_solve::solve_upper_triangular_in_place(top, x_top, Par::Seq);
+            }
+        }
+        self.tmp = tmp;
+    }
+
+    /// `L_SS D_S L_SSᵀ` (`L_SS L_SSᵀ` for Cholesky) of the trailing rows and columns
+    /// `start..` of the factor: the Schur complement of the leading block.
+    fn trailing_schur(&self, start: usize) -> Mat<f64> {
         let m = self.pattern.nrows() - start;
         let mut l = Mat::<f64>::zeros(m, m);
         let mut d = vec![1.0; m];
         let ldlt = self.signs.is_some();
-        for s in 0..sym.n_supernodes() {
-            let (begin, end) = (sym.supernode_begin()[s], sym.supernode_end()[s]);
+        for s in 0..self.n_supernodes() {
+            let (begin, val, rows) = self.supernode(s);
+            let width = val.ncols();
+            let end = begin + width;
             if end <= start {
                 continue;
             }
-            let (val, rows) = if ldlt {
-                let node = SupernodalLdltRef::new(sym, &self.l_values).supernode(s);
-                (node.val(), node.pattern())
-            } else {
-                let node = SupernodalLltRef::new(sym, &self.l_values).supernode(s);
-                (node.val(), node.pattern())
-            };
-            let width = end - begin;
             for col in begin.max(start)..end {
                 let lc = col - begin;
                 let jc = col - start;
@@ -272,8 +389,6 @@ pub(crate) struct SplitFactor {
     /// Lower entries of `A_SS`: `(row, column, plan value index)` in separator numbering.
     separator_entries: Vec<(usize, usize, usize)>,
     spd: bool,
-    /// `T₁`, `T₂`.
-    schur: [Mat<f64>; 2],
     separator: Option<DenseFactor>,
     work: [Vec<f64>; 2],
 }
@@ -349,7 +464,6 @@ impl SplitFactor {
             parts: [first, second],
             separator_entries,
             spd: signs.is_none(),
-            schur: [Mat::zeros(0, 0), Mat::zeros(0, 0)],
             separator: None,
             work: [Vec::new(), Vec::new()],
         }))
@@ -394,21 +508,21 @@ impl SplitFactor {
         } else {
             DenseFactor::Lblt(s.lblt(Side::Lower))
         });
-        self.schur = [t1, t2];
         Ok(())
     }
 
     /// Solves in place for at most [`SOLVE_COLUMNS`] columns given in the split's order.
     ///
-    /// With `z_i = M_i⁻¹ [b_i; 0]`, `A_{S D_i} A_{D_i}⁻¹ b_i = −T_i z_{i,S}`, so the separator
-    /// unknowns solve `S x_S = b_S + T₁ z_{1,S} + T₂ z_{2,S}`; then
-    /// `M_i⁻¹ [b_i; T_i (x_S − z_{i,S})] = [x_i; x_S]` gives the unknowns of each half.
+    /// Forward substitution through each half's own columns turns `[b_i; 0]` into
+    /// `[y_i; −A_{S D_i} A_{D_i}⁻¹ b_i]`, so the separator unknowns solve
+    /// `S x_S = b_S + (tails of both)`; backward substitution through each half's columns with
+    /// its separator rows set to `x_S` then gives `x_i = A_{D_i}⁻¹ (b_i − A_{D_i S} x_S)`.
     pub(crate) fn solve_in_place(&mut self, mut x: MatMut<'_, f64>) {
         let [n1, n2, ns] = self.sizes;
         let ncols = x.ncols();
         let off = n1 + n2;
         let halves = [(0, n1), (n1, n2)];
-        let gather = |w: &mut Vec<f64>, (start, len): (usize, usize), x: MatRef<'_, f64>| {
+        for (w, &(start, len)) in self.work.iter_mut().zip(&halves) {
             let m = len + ns;
             w.clear();
             w.resize(m * ncols, 0.0);
@@ -417,44 +531,24 @@ impl SplitFactor {
                     w[c * m + i] = x[(start + i, c)];
                 }
             }
-        };
-        for (w, &half) in self.work.iter_mut().zip(&halves) {
-            gather(w, half, x.as_ref());
         }
-        self.solve_halves();
-        let tail = |w: &[f64], len: usize| {
-            Mat::<f64>::from_fn(ns, ncols, |k, c| w[c * (len + ns) + len + k])
-        };
-        let z = [tail(&self.work[0], n1), tail(&self.work[1], n2)];
-        let mut xs = Mat::<f64>::from_fn(ns, ncols, |k, c| x[(off + k, c)]);
-        for (t, zi) in self.schur.iter().zip(&z) {
-            faer::linalg::matmul::matmul(xs.as_mut(), Accum::Add, t, zi, 1.0, Par::Seq);
-        }
+        self.sweep_halves(false);
+        let mut xs = Mat::<f64>::from_fn(ns, ncols, |k, c| {
+            let tail = |w: &[f64], len: usize| w[c * (len + ns) + len + k];
+            x[(off + k, c)] + tail(&self.work[0], n1) + tail(&self.work[1], n2)
+        });
         self.separator
             .as_ref()
             .expect("solve before a successful factorisation")
             .solve_in_place(xs.as_mut());
-        for p in 0..2 {
-            let (_, len) = halves[p];
-            let d = Mat::<f64>::from_fn(ns, ncols, |k, c| xs[(k, c)] - z[p][(k, c)]);
-            let mut r = Mat::<f64>::zeros(ns, ncols);
-            faer::linalg::matmul::matmul(
-                r.as_mut(),
-                Accum::Replace,
-                &self.schur[p],
-                &d,
-                1.0,
-                Par::Seq,
-            );
-            let w = &mut self.work[p];
-            gather(w, halves[p], x.as_ref());
+        for (w, &(_, len)) in self.work.iter_mut().zip(&halves) {
             for c in 0..ncols {
                 for k in 0..ns {
-                    w[c * (len + ns) + len + k] = r[(k, c)];
+                    w[c * (len + ns) + len + k] = xs[(k, c)];
                 }
             }
         }
-        self.solve_halves();
+        self.sweep_halves(true);
         for (w, &(start, len)) in self.work.iter().zip(&halves) {
             for c in 0..ncols {
                 for i in 0..len {
@@ -469,16 +563,22 @@ impl SplitFactor {
         }
     }
 
-    /// `work_i ← M_i⁻¹ work_i` for both halves, side by side.
-    fn solve_halves(&mut self) {
+    /// Forward (`backward = false`) or backward substitution through each half's own columns
+    /// of its work vectors, both halves side by side.
+    fn sweep_halves(&mut self, backward: bool) {
         let [n1, n2, ns] = self.sizes;
         let [p1, p2] = &mut self.parts;
         let [w1, w2] = &mut self.work;
         let ncols = w1.len() / (n1 + ns);
-        rayon::join(
-            || p1.solve_in_place(MatMut::from_column_major_slice_mut(w1, n1 + ns, ncols)),
-            || p2.solve_in_place(MatMut::from_column_major_slice_mut(w2, n2 + ns, ncols)),
-        );
+        let sweep = |p: &mut DirectFactor, w: &mut Vec<f64>, len: usize| {
+            let x = MatMut::from_column_major_slice_mut(w, len + ns, ncols);
+            if backward {
+                p.backward_leading(x, len);
+            } else {
+                p.forward_leading(x, len);
+            }
+        };
+        rayon::join(|| sweep(p1, w1, n1), || sweep(p2, w2, n2));
     }
 }
 
