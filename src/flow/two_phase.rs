@@ -12,7 +12,9 @@
 use super::{FlowError, Phase, PhaseTimes};
 use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
 use crate::mesh::Mesh;
-use crate::particles::{advect, ButcherTableau, DgVelocity, Particles, PropertyId, Tracker};
+use crate::particles::{
+    advect, AffineVelocity, ButcherTableau, DgVelocity, Particles, PropertyId, Tracker,
+};
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
 };
@@ -254,18 +256,29 @@ impl TwoPhase {
         let proj_err = |source| FlowError::Projection { step, source };
         // 1. advection through the frozen cell velocity u_h^n
         let t = Instant::now();
-        advect(
-            &self.mesh,
-            &self.tracker,
-            &mut self.particles,
-            &DgVelocity {
-                mesh: &self.mesh,
-                basis: &self.basis,
-                field: &self.state.velocity,
-            },
-            dt,
-            &self.params.tableau,
-        )
+        let dg = DgVelocity {
+            mesh: &self.mesh,
+            basis: &self.basis,
+            field: &self.state.velocity,
+        };
+        match AffineVelocity::new(&self.mesh, &self.basis, &self.state.velocity) {
+            Some(affine) => advect(
+                &self.mesh,
+                &self.tracker,
+                &mut self.particles,
+                &affine,
+                dt,
+                &self.params.tableau,
+            ),
+            None => advect(
+                &self.mesh,
+                &self.tracker,
+                &mut self.particles,
+                &dg,
+                dt,
+                &self.params.tableau,
+            ),
+        }
         .map_err(|source| FlowError::Locate { step, source })?;
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
 

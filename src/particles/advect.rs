@@ -80,6 +80,57 @@ impl VelocityField for DgVelocity<'_> {
     }
 }
 
+/// A `[DG P1]²` velocity stored per cell as the affine map `u(x) = a + G (x − x₀)`: the same
+/// field as [`DgVelocity`] for `k = 1` (to round-off), evaluated with six multiply-adds from
+/// one 64-byte record per cell instead of a reference-coordinate map and a basis evaluation.
+pub struct AffineVelocity {
+    /// Per cell: `x₀`, `a`, `G` (row-major).
+    cells: Vec<[f64; 8]>,
+}
+
+impl AffineVelocity {
+    /// The affine form of a degree-1, two-component DG field; `None` for other fields.
+    pub fn new(mesh: &Mesh, basis: &LagrangeTriangle, field: &DgField) -> Option<Self> {
+        if basis.degree != 1 || field.degree != 1 || field.components != 2 {
+            return None;
+        }
+        let mut cells = vec![[0.0; 8]; mesh.num_cells()];
+        cells.par_iter_mut().enumerate().for_each(|(c, out)| {
+            let g = mesh.cell_geometry(c);
+            let at = |xi: [f64; 2]| {
+                let mut u = [0.0; 2];
+                field.eval_reference(basis, c, xi, &mut u);
+                u
+            };
+            // u = a + D ξ with ξ = J⁻¹ (x − x₀): G = D J⁻¹
+            let a = at([0.0, 0.0]);
+            let (u1, u2) = (at([1.0, 0.0]), at([0.0, 1.0]));
+            let d = [[u1[0] - a[0], u2[0] - a[0]], [u1[1] - a[1], u2[1] - a[1]]];
+            let ji = g.jinv;
+            *out = [
+                g.x0[0],
+                g.x0[1],
+                a[0],
+                a[1],
+                d[0][0] * ji[0][0] + d[0][1] * ji[1][0],
+                d[0][0] * ji[0][1] + d[0][1] * ji[1][1],
+                d[1][0] * ji[0][0] + d[1][1] * ji[1][0],
+                d[1][0] * ji[0][1] + d[1][1] * ji[1][1],
+            ];
+        });
+        Some(AffineVelocity { cells })
+    }
+}
+
+impl VelocityField for AffineVelocity {
+    #[inline]
+    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2] {
+        let [x0, y0, a0, a1, g00, g01, g10, g11] = self.cells[cell];
+        let (dx, dy) = (x[0] - x0, x[1] - y0);
+        [a0 + g00 * dx + g01 * dy, a1 + g10 * dx + g11 * dy]
+    }
+}
+
 /// Outcome of an advection step.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AdvectReport {
@@ -168,6 +219,47 @@ pub fn advect<V: VelocityField>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn affine_velocity_equals_the_dg_field() {
+        let mesh = crate::mesh::rectangle(
+            [[0.0, 0.0], [1.0, 2.0]],
+            [5, 7],
+            crate::mesh::Diagonal::Crossed,
+            [false; 2],
+        )
+        .unwrap();
+        let basis = LagrangeTriangle::new(1);
+        // a discontinuous field: each cell its own affine function
+        let mut field = DgField::interpolate(&mesh, &basis, 2, |x, out| {
+            out[0] = (3.0 * x[0] + x[1]).sin();
+            out[1] = (x[0] - 2.0 * x[1]).cos();
+        });
+        field
+            .values
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| *v += 0.1 * (i % 7) as f64);
+        let dg = DgVelocity {
+            mesh: &mesh,
+            basis: &basis,
+            field: &field,
+        };
+        let affine = AffineVelocity::new(&mesh, &basis, &field).unwrap();
+        for c in 0..mesh.num_cells() {
+            for xi in [[0.2, 0.3], [0.0, 0.0], [0.7, 0.1], [-0.1, 0.5]] {
+                let x = mesh.cell_geometry(c).to_physical(xi);
+                let (u, v) = (dg.velocity(c, x), affine.velocity(c, x));
+                for k in 0..2 {
+                    assert!(
+                        (u[k] - v[k]).abs() <= 1e-14 * (1.0 + u[k].abs()),
+                        "cell {c}: {u:?} vs {v:?}"
+                    );
+                }
+            }
+        }
+        assert!(AffineVelocity::new(&mesh, &LagrangeTriangle::new(2), &field).is_none());
+    }
     use crate::mesh::{rectangle, Diagonal};
     use crate::particles::locate::ParticleBoundary;
 

@@ -8,7 +8,8 @@ pub mod seed;
 pub mod store;
 
 pub use advect::{
-    advect, AdvectReport, ButcherTableau, ConstantVelocity, DgVelocity, VelocityField,
+    advect, AdvectReport, AffineVelocity, ButcherTableau, ConstantVelocity, DgVelocity,
+    VelocityField,
 };
 pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
 pub use rng::Rng;

@@ -137,6 +137,8 @@ pub struct PdeProjection {
     /// every cell integral of a field in this space, so that the old state `R`, the constraint
     /// row `G` and the reported mass are computed by the same arithmetic.
     unit_weights: Vec<f64>,
+    /// The particle- and step-independent parts of every local system.
+    fixed: FixedTerms,
     last_timings: ProjectionTimings,
     /// Values of the condensed matrix (kept between calls: no page faults per step).
     values: Vec<f64>,
@@ -152,6 +154,17 @@ struct Assembled {
     rhs: Vec<f64>,
     components: usize,
     seconds: f64,
+}
+
+/// Per cell, the parts of the local system that depend on the geometry and the parameters
+/// only: `ζ ∫∇φ_i·∇φ_j + β ∮ φ_i φ_j` (`n × n`), `−β ∮ φ_i φ̄_r` (`n × n_F`) and
+/// `β ∮ φ̄_r φ̄_s` (`n_F × n_F`), computed once instead of at every projection.
+#[derive(Default)]
+struct FixedTerms {
+    /// `(β, ζ)` they were computed with.
+    params: Option<(f64, f64)>,
+    stride: usize,
+    values: Vec<f64>,
 }
 
 /// Per-thread scratch of the cell kernel.
@@ -218,6 +231,7 @@ impl PdeProjection {
             });
         Ok(PdeProjection {
             unit_weights,
+            fixed: FixedTerms::default(),
             params,
             flux: vec![0.0; nc * 3 * facet_tables.num_points()],
             condensed: vec![0.0; nc * nfd * nfd],
@@ -304,6 +318,70 @@ impl PdeProjection {
     /// Number of global (facet) unknowns.
     pub fn num_unknowns(&self) -> usize {
         self.trace.num_dofs
+    }
+
+    /// (Re)computes [`FixedTerms`] when absent or computed with other `β`, `ζ`.
+    fn update_fixed_terms(&mut self, mesh: &Mesh) {
+        let (beta, zeta) = (self.params.beta, self.params.zeta);
+        if self.fixed.params == Some((beta, zeta)) {
+            return;
+        }
+        let n = self.basis.dim();
+        let m = self.degree() + 1;
+        let nfd = 3 * m;
+        let stride = n * n + n * nfd + nfd * nfd;
+        let (ct, ft) = (&self.cell_tables, &self.facet_tables);
+        let nq = ft.num_points();
+        let mut values = vec![0.0; mesh.num_cells() * stride];
+        values
+            .par_chunks_mut(stride)
+            .enumerate()
+            .for_each(|(c, out)| {
+                let (a, rest) = out.split_at_mut(n * n);
+                let (cm, b) = rest.split_at_mut(n * nfd);
+                let geo = mesh.cell_geometry(c);
+                if zeta != 0.0 {
+                    for q in 0..ct.num_points() {
+                        let dphi = &ct.dphi[q * n..(q + 1) * n];
+                        let mut grad = [[0.0; 2]; MAX_BASIS];
+                        for i in 0..n {
+                            grad[i] = geo.push_gradient(dphi[i]);
+                        }
+                        let zw = zeta * ct.weight(q, geo);
+                        for i in 0..n {
+                            for j in 0..n {
+                                a[i * n + j] +=
+                                    zw * (grad[i][0] * grad[j][0] + grad[i][1] * grad[j][1]);
+                            }
+                        }
+                    }
+                }
+                for (j, fg) in mesh.facet_geometry(c).iter().enumerate() {
+                    for q in 0..nq {
+                        let w = beta * ft.weight(q, fg);
+                        let phi = ft.cell_phi(j, fg, q);
+                        let fphi = ft.facet_phi(q);
+                        for i in 0..n {
+                            for jj in 0..n {
+                                a[i * n + jj] += w * phi[i] * phi[jj];
+                            }
+                            for r in 0..m {
+                                cm[i * nfd + j * m + r] -= w * phi[i] * fphi[r];
+                            }
+                        }
+                        for r in 0..m {
+                            for rr in 0..m {
+                                b[(j * m + r) * nfd + j * m + rr] += w * fphi[r] * fphi[rr];
+                            }
+                        }
+                    }
+                }
+            });
+        self.fixed = FixedTerms {
+            params: Some((beta, zeta)),
+            stride,
+            values,
+        };
     }
 
     /// Fills `self.flux` with `(a·n_K) w̄` at every facet quadrature point of every cell.
@@ -396,13 +474,14 @@ impl PdeProjection {
         let nfd = 3 * m;
         let nl = n + 1;
         let nc = mesh.num_cells();
-        let beta = self.params.beta;
-        let zeta = self.params.zeta;
         let dt = input.dt;
         self.compute_flux(mesh, &input.advection, input.facet_weight);
         self.condensed_rhs.resize(nc * nfd * dim, 0.0);
         self.back_z.resize(nc * nl * dim, 0.0);
         let nq = self.facet_tables.num_points();
+        self.update_fixed_terms(mesh);
+        let stride = self.fixed.stride;
+        let fixed = &self.fixed.values;
         let (ct, ft, basis, flux, unit_weights) = (
             &self.cell_tables,
             &self.facet_tables,
@@ -432,60 +511,39 @@ impl PdeProjection {
                     return Err(ProjectionError::EmptyCell { cell: c });
                 }
                 let geo = mesh.cell_geometry(c);
-                // cell terms: ζ ∫∇φ·∇φ and G = ∫ w φ / Δt
+                // the particle-independent terms ζ ∫∇φ·∇φ, β-facet blocks
+                let fx = &fixed[c * stride..(c + 1) * stride];
+                let (fa, rest) = fx.split_at(n * n);
+                let (fc, fb) = rest.split_at(n * nfd);
+                s.a.iter_mut().zip(fa).for_each(|(a, f)| *a += f);
+                s.c[..n * nfd].copy_from_slice(fc);
+                sc.copy_from_slice(fb);
+                // G = ∫ w φ / Δt
                 match input.cell_weight {
                     None => s.g.copy_from_slice(&unit_weights[c * n..(c + 1) * n]),
-                    Some(_) => s.g.iter_mut().for_each(|v| *v = 0.0),
-                }
-                for q in 0..ct.num_points() {
-                    let w = ct.weight(q, geo);
-                    let phi = ct.phi_at(q);
-                    if let Some((wb, wf)) = input.cell_weight {
-                        let v = [weight_at(wb, wf, c, ct, q)];
-                        for i in 0..n {
-                            s.g[i] += w * v[0] * phi[i];
-                        }
-                    }
-                    if zeta != 0.0 {
-                        let dphi = &ct.dphi[q * n..(q + 1) * n];
-                        let mut grad = [[0.0; 2]; MAX_BASIS];
-                        for i in 0..n {
-                            grad[i] = geo.push_gradient(dphi[i]);
-                        }
-                        let zw = zeta * w;
-                        for i in 0..n {
-                            let gi = grad[i];
-                            for j in 0..n {
-                                let gj = grad[j];
-                                s.a[i * n + j] += zw * (gi[0] * gj[0] + gi[1] * gj[1]);
+                    Some((wb, wf)) => {
+                        s.g.iter_mut().for_each(|v| *v = 0.0);
+                        for q in 0..ct.num_points() {
+                            let w = ct.weight(q, geo) * weight_at(wb, wf, c, ct, q);
+                            let phi = ct.phi_at(q);
+                            for i in 0..n {
+                                s.g[i] += w * phi[i];
                             }
                         }
                     }
                 }
-                // facet terms
-                s.c.iter_mut().for_each(|v| *v = 0.0);
-                sc.iter_mut().for_each(|v| *v = 0.0);
+                // the flux row Δt ∮ (a·n) w̄ φ̄
+                let crow = &mut s.c[n * nfd..];
+                crow.iter_mut().for_each(|v| *v = 0.0);
                 let fgs = mesh.facet_geometry(c);
                 for j in 0..3 {
                     let fg = &fgs[j];
                     for q in 0..nq {
                         let w = ft.weight(q, fg);
-                        let phi = ft.cell_phi(j, fg, q);
                         let fphi = ft.facet_phi(q);
                         let fl = flux[(c * 3 + j) * nq + q];
-                        for i in 0..n {
-                            for jj in 0..n {
-                                s.a[i * n + jj] += beta * w * phi[i] * phi[jj];
-                            }
-                            for r in 0..m {
-                                s.c[i * nfd + j * m + r] -= beta * w * phi[i] * fphi[r];
-                            }
-                        }
                         for r in 0..m {
-                            s.c[n * nfd + j * m + r] += dt * w * fl * fphi[r];
-                            for rr in 0..m {
-                                sc[(j * m + r) * nfd + j * m + rr] += beta * w * fphi[r] * fphi[rr];
-                            }
+                            crow[j * m + r] += dt * w * fl * fphi[r];
                         }
                     }
                 }
