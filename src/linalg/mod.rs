@@ -10,7 +10,7 @@ pub mod sparse;
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
 pub use ordering::{dissect, nested_dissection, Dissection, Ordering};
 pub use sparse::{
-    Constraints, Factorization, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
+    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };
 
 /// Errors of the linear-algebra layer.

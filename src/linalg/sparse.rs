@@ -197,6 +197,41 @@ impl ScatterPlan {
         }
     }
 
+    /// The gather form of [`ScatterPlan::add_cell_matrix`] over all cells in cell order (see
+    /// [`GatherPlan`]) for the given constraints.
+    pub fn gather_plan(&self, constraints: Option<&Constraints>) -> GatherPlan {
+        let d = self.local_dim;
+        let free = |dof: u32| constraints.is_none_or(|cons| !cons.fixed[dof as usize]);
+        let mut ptr = vec![0u32; self.nnz() + 1];
+        let each = |f: &mut dyn FnMut(usize, usize)| {
+            for c in 0..self.num_cells() {
+                let dofs = self.cell_dofs(c);
+                let pos = &self.positions[c * d * d..(c + 1) * d * d];
+                for i in 0..d {
+                    if !free(dofs[i]) {
+                        continue;
+                    }
+                    for j in 0..d {
+                        if free(dofs[j]) {
+                            f(pos[i * d + j] as usize, (c * d + i) * d + j);
+                        }
+                    }
+                }
+            }
+        };
+        each(&mut |k, _| ptr[k + 1] += 1);
+        for k in 0..self.nnz() {
+            ptr[k + 1] += ptr[k];
+        }
+        let mut fill = ptr.clone();
+        let mut source = vec![0u32; ptr[self.nnz()] as usize];
+        each(&mut |k, src| {
+            source[fill[k] as usize] = src as u32;
+            fill[k] += 1;
+        });
+        GatherPlan { ptr, source }
+    }
+
     /// Sets the diagonal of constrained dofs (matrix part of [`ScatterPlan::finish_constraints`]).
     pub fn finish_constraints_matrix(&self, constraints: &Constraints, values: &mut [f64]) {
         for d in 0..self.num_dofs {
@@ -282,6 +317,40 @@ impl ScatterPlan {
             None,
             &self.row_idx,
         )
+    }
+}
+
+/// Assembly of the cell matrices as a gather: for every value entry, the positions in the
+/// concatenated row-major cell matrices that add into it, in cell order. Entries are summed
+/// in parallel, in the same order as the serial cell-by-cell scatter, so the result is the
+/// same to the last bit.
+#[derive(Clone, Debug)]
+pub struct GatherPlan {
+    ptr: Vec<u32>,
+    source: Vec<u32>,
+}
+
+impl GatherPlan {
+    /// `values[k] = Σ locals[src]` over the sources of every entry `k` (constrained rows and
+    /// columns get nothing; their diagonal is set by
+    /// [`ScatterPlan::finish_constraints_matrix`]).
+    pub fn assemble(&self, locals: &[f64], values: &mut [f64]) {
+        use rayon::prelude::*;
+        assert_eq!(values.len() + 1, self.ptr.len());
+        values
+            .par_chunks_mut(4096)
+            .enumerate()
+            .for_each(|(block, out)| {
+                let k0 = block * 4096;
+                for (dk, v) in out.iter_mut().enumerate() {
+                    let range = self.ptr[k0 + dk] as usize..self.ptr[k0 + dk + 1] as usize;
+                    let mut sum = 0.0;
+                    for &src in &self.source[range] {
+                        sum += locals[src as usize];
+                    }
+                    *v = sum;
+                }
+            });
     }
 }
 
@@ -732,6 +801,31 @@ mod tests {
                 assert!((x[i] - x0[i]).abs() < 1e-10);
                 assert!((x[n + i] - x0[i]).abs() < 1e-10);
             }
+        }
+    }
+
+    #[test]
+    fn gather_assembly_equals_the_serial_scatter_bit_for_bit() {
+        // 2-D grid of 3-dof "cells" with a repeated dof, some dofs constrained
+        let n = 40usize;
+        let cell_dofs: Vec<u32> = (0..n as u32 - 2)
+            .flat_map(|i| [i, i + 1, if i % 5 == 0 { i } else { i + 2 }])
+            .collect();
+        let plan = ScatterPlan::build(n, 3, &cell_dofs);
+        let locals: Vec<f64> = (0..plan.num_cells() * 9)
+            .map(|i| ((i * 37 % 101) as f64).sin() * 1e3)
+            .collect();
+        let mut cons = Constraints::none(n);
+        cons.fix(0, 1.0);
+        cons.fix(17, -2.0);
+        for constraints in [None, Some(&cons)] {
+            let mut serial = plan.zero_values();
+            for c in 0..plan.num_cells() {
+                plan.add_cell_matrix(c, &locals[c * 9..(c + 1) * 9], constraints, &mut serial);
+            }
+            let mut gathered = vec![f64::NAN; plan.nnz()];
+            plan.gather_plan(constraints).assemble(&locals, &mut gathered);
+            assert!(serial.iter().zip(&gathered).all(|(a, b)| a.to_bits() == b.to_bits()));
         }
     }
 

@@ -22,7 +22,8 @@ use crate::fem::{
     MAX_BASIS,
 };
 use crate::linalg::{
-    Constraints, Factorization, ReusePolicy, SaddleFactor, ScatterPlan, SolveInfo, SymmetricSolver,
+    Constraints, Factorization, GatherPlan, ReusePolicy, SaddleFactor, ScatterPlan, SolveInfo,
+    SymmetricSolver,
 };
 use crate::mesh::Mesh;
 use rayon::prelude::*;
@@ -126,6 +127,8 @@ pub struct PdeProjection {
     cell_tables: CellTables,
     facet_tables: FacetTables,
     plan: ScatterPlan,
+    /// The unconstrained matrix assembly as a parallel gather.
+    gather: GatherPlan,
     solver: SymmetricSolver,
     /// Flux `(a·n) w̄` at facet points: `[(c * 3 + j) * nq + q]`.
     flux: Vec<f64>,
@@ -232,6 +235,7 @@ impl PdeProjection {
         Ok(PdeProjection {
             unit_weights,
             fixed: FixedTerms::default(),
+            gather: plan.gather_plan(None),
             params,
             flux: vec![0.0; nc * 3 * facet_tables.num_points()],
             condensed: vec![0.0; nc * nfd * nfd],
@@ -594,26 +598,30 @@ impl PdeProjection {
                 }
                 Ok(())
             })?;
-        // serial scatter in cell order (deterministic)
+        // the matrix by the parallel gather (unconstrained) or the serial scatter, both in
+        // cell order (deterministic); the right-hand sides serially
         let nd = self.trace.num_dofs;
         let mut values = std::mem::take(&mut self.values);
-        values.clear();
         values.resize(self.plan.nnz(), 0.0);
+        if input.dirichlet.is_none() {
+            self.gather.assemble(&self.condensed, &mut values);
+        } else {
+            values.iter_mut().for_each(|v| *v = 0.0);
+        }
         let mut rhs = vec![0.0; nd * dim];
         let mut lrhs = vec![0.0; nfd];
         for c in 0..nc {
             let sc = &self.condensed[c * nfd * nfd..(c + 1) * nfd * nfd];
+            if input.dirichlet.is_some() {
+                self.plan
+                    .add_cell_matrix(c, sc, input.dirichlet, &mut values);
+            }
             for comp in 0..dim {
                 for r in 0..nfd {
                     lrhs[r] = self.condensed_rhs[(c * nfd + r) * dim + comp];
                 }
                 let col = &mut rhs[comp * nd..(comp + 1) * nd];
-                if comp == 0 {
-                    self.plan
-                        .add_cell(c, sc, &lrhs, input.dirichlet, &mut values, col);
-                } else {
-                    self.plan.add_cell_rhs(c, sc, &lrhs, input.dirichlet, col);
-                }
+                self.plan.add_cell_rhs(c, sc, &lrhs, input.dirichlet, col);
             }
         }
         if let Some(cons) = input.dirichlet {

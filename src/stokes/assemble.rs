@@ -17,7 +17,7 @@ use super::element::{
 use super::spaces::StokesSpaces;
 use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::DgField;
-use crate::linalg::ScatterPlan;
+use crate::linalg::{GatherPlan, ScatterPlan};
 use crate::mesh::Mesh;
 use rayon::prelude::*;
 
@@ -191,20 +191,18 @@ pub fn condense_loads(
         )
 }
 
-/// Scatters the condensed cell matrices into `values` (zeroed here) with symmetric
-/// elimination of the constrained dofs, serially in cell order.
+/// Assembles the condensed cell matrices into `values` with symmetric elimination of the
+/// constrained dofs: the parallel gather `gather` (built by
+/// [`ScatterPlan::gather_plan`] with `boundary`'s constraints), equal to the serial scatter in
+/// cell order to the last bit.
 pub fn scatter_matrix(
     plan: &ScatterPlan,
+    gather: &GatherPlan,
     buffers: &CellBuffers,
     boundary: &BoundaryData,
     values: &mut [f64],
 ) {
-    let nf = plan.local_dim();
-    values.iter_mut().for_each(|v| *v = 0.0);
-    let cons = Some(&boundary.constraints);
-    for (c, sk) in buffers.condensed.chunks_exact(nf * nf).enumerate() {
-        plan.add_cell_matrix(c, sk, cons, values);
-    }
+    gather.assemble(&buffers.condensed, values);
     plan.finish_constraints_matrix(&boundary.constraints, values);
 }
 

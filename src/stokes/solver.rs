@@ -24,7 +24,7 @@ use super::element::{CoefficientDegrees, ElementTables};
 use super::spaces::StokesSpaces;
 use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
-use crate::linalg::{Factorization, ScatterPlan, SymmetricSolver};
+use crate::linalg::{Factorization, GatherPlan, ScatterPlan, SymmetricSolver};
 use crate::mesh::Mesh;
 use std::sync::Arc;
 use std::time::Instant;
@@ -88,6 +88,8 @@ pub struct StokesSolver {
     spaces: StokesSpaces,
     boundary: BoundaryData,
     plan: ScatterPlan,
+    /// Assembly of the condensed matrix as a parallel gather (constraints of `boundary`).
+    gather: GatherPlan,
     linear: SymmetricSolver,
     tables: Option<ElementTables>,
     pressure_tables: CellTables,
@@ -204,6 +206,7 @@ impl StokesSolver {
         // size (and touch) the per-cell buffers once, so the first solve pays no page faults
         let buffers = CellBuffers::sized(mesh, &spaces);
         Ok(StokesSolver {
+            gather: plan.gather_plan(Some(&boundary.constraints)),
             values: plan.zero_values(),
             rhs: vec![0.0; n],
             work: vec![0.0; 2 * n],
@@ -375,7 +378,13 @@ impl StokesSolver {
         )?;
         let condensation_seconds = start.elapsed().as_secs_f64();
         let start = Instant::now();
-        scatter_matrix(&self.plan, &self.buffers, &self.boundary, &mut self.values);
+        scatter_matrix(
+            &self.plan,
+            &self.gather,
+            &self.buffers,
+            &self.boundary,
+            &mut self.values,
+        );
         let scatter_seconds = start.elapsed().as_secs_f64();
         self.prepared = Some(Prepared {
             dt: coefficients.dt,
