@@ -14,6 +14,7 @@ use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
 use crate::mesh::Mesh;
 use crate::particles::{
     advect, AffineVelocity, ButcherTableau, DgVelocity, Particles, PropertyId, Tracker,
+    VelocityField,
 };
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
@@ -511,12 +512,20 @@ impl TwoPhase {
         let (x, cell, up, inc) = self
             .particles
             .split_two_properties_mut(slots.velocity, slots.increment);
+        // the increment is a [DG P1]² field for k = 1: evaluated through its affine form
+        let affine = AffineVelocity::new(mesh, basis, du);
         up.par_chunks_mut(2)
             .zip(inc.par_chunks_mut(2))
             .zip(x.par_iter().zip(cell.par_iter()))
             .for_each(|((u, od), (x, c))| {
-                let mut d = [0.0; 2];
-                du.eval(mesh, basis, *c as usize, *x, &mut d);
+                let d = match &affine {
+                    Some(a) => a.velocity(*c as usize, *x),
+                    None => {
+                        let mut d = [0.0; 2];
+                        du.eval(mesh, basis, *c as usize, *x, &mut d);
+                        d
+                    }
+                };
                 for k in 0..2 {
                     u[k] += if step == 1 {
                         d[k]

@@ -824,8 +824,12 @@ mod tests {
                 plan.add_cell_matrix(c, &locals[c * 9..(c + 1) * 9], constraints, &mut serial);
             }
             let mut gathered = vec![f64::NAN; plan.nnz()];
-            plan.gather_plan(constraints).assemble(&locals, &mut gathered);
-            assert!(serial.iter().zip(&gathered).all(|(a, b)| a.to_bits() == b.to_bits()));
+            plan.gather_plan(constraints)
+                .assemble(&locals, &mut gathered);
+            assert!(serial
+                .iter()
+                .zip(&gathered)
+                .all(|(a, b)| a.to_bits() == b.to_bits()));
         }
     }
 

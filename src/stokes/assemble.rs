@@ -223,7 +223,12 @@ pub fn scatter_loads(
         .zip(buffers.condensed_rhs.chunks_exact(nf))
         .enumerate()
     {
-        plan.add_cell_rhs(c, sk, rk, cons, rhs);
+        // only cells touching a constrained dof move matrix columns to the right side
+        let touches = plan
+            .cell_dofs(c)
+            .iter()
+            .any(|&d| boundary.constraints.fixed[d as usize]);
+        plan.add_cell_rhs(c, sk, rk, if touches { cons } else { None }, rhs);
     }
     plan.finish_constraints_rhs(&boundary.constraints, rhs);
 }
