@@ -90,7 +90,26 @@ pub(crate) fn particle_contributions(
     np: &mut [f64],
     qp: &mut [f64],
 ) -> usize {
-    let n = basis.dim();
+    // P1 at compile-time sizes (loops unrolled), any other degree at run-time sizes
+    if basis.dim() == 3 {
+        contributions_sized::<3>(mesh, basis, particles, c, np, qp)
+    } else {
+        contributions_sized::<0>(mesh, basis, particles, c, np, qp)
+    }
+}
+
+/// [`particle_contributions`] with `N = dim P_k` fixed at compile time, or `0`: read from the
+/// basis.
+#[inline(always)]
+fn contributions_sized<const N: usize>(
+    mesh: &Mesh,
+    basis: &LagrangeTriangle,
+    particles: &ParticleView,
+    c: usize,
+    np: &mut [f64],
+    qp: &mut [f64],
+) -> usize {
+    let n = if N == 0 { basis.dim() } else { N };
     let d = particles.dim;
     np[..n * n].iter_mut().for_each(|v| *v = 0.0);
     qp[..n * d].iter_mut().for_each(|v| *v = 0.0);

@@ -195,6 +195,129 @@ fn weight_at(wb: &LagrangeTriangle, wf: &DgField, c: usize, ct: &CellTables, q: 
     }
 }
 
+/// Static condensation of one local system at compile-time sizes (`N = dim P_k`, `F` facet
+/// dofs): `K = [[A, g], [gᵀ, 0]]` (`a`: `A`, `N × N` SPD; `g`: the constraint column), `C`
+/// (`c`, `(N + 1) × F` row-major, last row the constraint row), right sides
+/// `f = [q; s]` (`q`: `N × dim`, `s = old`); writes `Y = K⁻¹ C` (`y`), `z = K⁻¹ f` (`z`),
+/// `sc −= Cᵀ Y` and `sr = −Cᵀ z`. The same algebra as [`SaddleFactor`] (Schur complement
+/// `S = gᵀ A⁻¹ g`), so the constraint row of every solve holds to round-off.
+///
+/// # Errors
+/// A pivot of `A` or `S` below the relative tolerance [`UNISOLVENCE_TOL`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn condense_sized<const N: usize, const F: usize>(
+    a: &[f64],
+    g: &[f64],
+    c: &[f64],
+    q: &[f64],
+    old: &[f64],
+    y: &mut [f64],
+    z: &mut [f64],
+    sc: &mut [f64],
+    sr: &mut [f64],
+) -> Result<(), ()> {
+    let dim = old.len();
+    // A = L Lᵀ
+    let mut l = [[0.0f64; N]; N];
+    let scale = (0..N).map(|i| a[i * N + i].abs()).fold(0.0, f64::max);
+    for j in 0..N {
+        let mut d = a[j * N + j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > UNISOLVENCE_TOL * scale) {
+            return Err(());
+        }
+        let d = d.sqrt();
+        l[j][j] = d;
+        for i in j + 1..N {
+            let mut s = a[i * N + j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / d;
+        }
+    }
+    let solve = |b: &mut [f64; N]| {
+        for i in 0..N {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= l[i][k] * b[k];
+            }
+            b[i] = s / l[i][i];
+        }
+        for i in (0..N).rev() {
+            let mut s = b[i];
+            for k in i + 1..N {
+                s -= l[k][i] * b[k];
+            }
+            b[i] = s / l[i][i];
+        }
+    };
+    // W = A⁻¹ g, S = gᵀ W
+    let mut w = [0.0f64; N];
+    w.copy_from_slice(&g[..N]);
+    solve(&mut w);
+    let schur: f64 = (0..N).map(|i| g[i] * w[i]).sum();
+    if !(schur > UNISOLVENCE_TOL * schur.abs()) {
+        return Err(());
+    }
+    // K⁻¹ [r; t] = [A⁻¹r − W y; y], y = (gᵀ A⁻¹ r − t) / S
+    let saddle = |r: &mut [f64; N], t: f64| -> f64 {
+        solve(r);
+        let mut v = -t;
+        for i in 0..N {
+            v += g[i] * r[i];
+        }
+        let yv = v / schur;
+        for i in 0..N {
+            r[i] -= w[i] * yv;
+        }
+        yv
+    };
+    for col in 0..F {
+        let mut r = [0.0f64; N];
+        for i in 0..N {
+            r[i] = c[i * F + col];
+        }
+        let yv = saddle(&mut r, c[N * F + col]);
+        for i in 0..N {
+            y[i * F + col] = r[i];
+        }
+        y[N * F + col] = yv;
+    }
+    for comp in 0..dim {
+        let mut r = [0.0f64; N];
+        for i in 0..N {
+            r[i] = q[i * dim + comp];
+        }
+        let yv = saddle(&mut r, old[comp]);
+        for i in 0..N {
+            z[i * dim + comp] = r[i];
+        }
+        z[N * dim + comp] = yv;
+    }
+    // B − Cᵀ Y and −Cᵀ z
+    for r in 0..F {
+        for col in 0..F {
+            let mut v = 0.0;
+            for i in 0..=N {
+                v += c[i * F + r] * y[i * F + col];
+            }
+            sc[r * F + col] -= v;
+        }
+        for comp in 0..dim {
+            let mut v = 0.0;
+            for i in 0..=N {
+                v += c[i * F + r] * z[i * dim + comp];
+            }
+            sr[r * dim + comp] = -v;
+        }
+    }
+    Ok(())
+}
+
 impl PdeProjection {
     /// Builds the projection for `DG P_k` on `mesh`.
     pub fn new(
@@ -551,49 +674,57 @@ impl PdeProjection {
                         }
                     }
                 }
-                s.saddle
-                    .factor(&s.a, &s.g, n, 1, UNISOLVENCE_TOL)
-                    .map_err(|_| ProjectionError::NotUnisolvent {
-                        cell: c,
-                        found,
-                        degree: k,
-                    })?;
-                // Y = K⁻¹ C (column by column)
-                for col in 0..nfd {
-                    for i in 0..nl {
-                        s.col[i] = s.c[i * nfd + col];
-                    }
-                    s.saddle.solve_in_place(&mut s.col[..nl]);
-                    for i in 0..nl {
-                        y[i * nfd + col] = s.col[i];
-                    }
-                }
-                // z = K⁻¹ f
-                for comp in 0..dim {
-                    for i in 0..n {
-                        s.col[i] = qp[i * dim + comp];
-                    }
-                    s.col[n] = input.old_integrals[c * dim + comp];
-                    s.saddle.solve_in_place(&mut s.col[..nl]);
-                    for i in 0..nl {
-                        z[i * dim + comp] = s.col[i];
-                    }
-                }
-                // condensed matrix B − Cᵀ Y and right side −Cᵀ z
-                for r in 0..nfd {
+                let singular = || ProjectionError::NotUnisolvent {
+                    cell: c,
+                    found,
+                    degree: k,
+                };
+                let old = &input.old_integrals[c * dim..(c + 1) * dim];
+                if (n, nfd) == (3, 6) {
+                    // k = 1 at compile-time sizes
+                    condense_sized::<3, 6>(&s.a, &s.g, &s.c, &qp, old, y, z, sc, sr)
+                        .map_err(|_| singular())?;
+                } else {
+                    s.saddle
+                        .factor(&s.a, &s.g, n, 1, UNISOLVENCE_TOL)
+                        .map_err(|_| singular())?;
+                    // Y = K⁻¹ C (column by column)
                     for col in 0..nfd {
-                        let mut v = 0.0;
                         for i in 0..nl {
-                            v += s.c[i * nfd + r] * y[i * nfd + col];
+                            s.col[i] = s.c[i * nfd + col];
                         }
-                        sc[r * nfd + col] -= v;
+                        s.saddle.solve_in_place(&mut s.col[..nl]);
+                        for i in 0..nl {
+                            y[i * nfd + col] = s.col[i];
+                        }
                     }
+                    // z = K⁻¹ f
                     for comp in 0..dim {
-                        let mut v = 0.0;
-                        for i in 0..nl {
-                            v += s.c[i * nfd + r] * z[i * dim + comp];
+                        for i in 0..n {
+                            s.col[i] = qp[i * dim + comp];
                         }
-                        sr[r * dim + comp] = -v;
+                        s.col[n] = old[comp];
+                        s.saddle.solve_in_place(&mut s.col[..nl]);
+                        for i in 0..nl {
+                            z[i * dim + comp] = s.col[i];
+                        }
+                    }
+                    // condensed matrix B − Cᵀ Y and right side −Cᵀ z
+                    for r in 0..nfd {
+                        for col in 0..nfd {
+                            let mut v = 0.0;
+                            for i in 0..nl {
+                                v += s.c[i * nfd + r] * y[i * nfd + col];
+                            }
+                            sc[r * nfd + col] -= v;
+                        }
+                        for comp in 0..dim {
+                            let mut v = 0.0;
+                            for i in 0..nl {
+                                v += s.c[i * nfd + r] * z[i * dim + comp];
+                            }
+                            sr[r * dim + comp] = -v;
+                        }
                     }
                 }
                 Ok(())
