@@ -121,7 +121,7 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
     }
     // sub-phases printed only (bench.json keeps the keys of design.md §5.4)
     println!(
-        "  (of stokes_solve: factorisation {:.4} s/step; diagnostics {:.4} s/step; the momentum\n   projection runs concurrently with the Stokes matrix assembly and factorisation)",
+        "  (of stokes_solve: factorisation {:.4} s/step; diagnostics {:.4} s/step; the momentum\n   projection runs concurrently with the Stokes factorisation)",
         med(|p| p.stokes_factorisation),
         med(|p| p.diagnostics)
     );

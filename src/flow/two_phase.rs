@@ -335,9 +335,10 @@ impl TwoPhase {
         let mesh = &self.mesh;
         let stokes = &mut self.stokes;
         let momentum_projection = &mut self.momentum_projection;
-        // The cell loops of both systems run on both cores first (Stokes matrix, then the
-        // momentum projection's local systems), so that the two sequential factorisations —
-        // the longest single tasks of the step — then run side by side on the two cores.
+        // The Stokes matrix cell loops run on both cores first; then the Stokes factorisation
+        // (two sequential halves) runs beside the momentum projection (cell loops, two
+        // halves, solve): the momentum branch is the lighter one by about its cell loops, so
+        // they fill the core the Stokes halves leave free.
         let assembled = stokes.assemble_matrix(
             mesh,
             &StokesCoefficients {
@@ -355,16 +356,12 @@ impl TwoPhase {
             facet_weight: Some(&density.facet_values),
             dirichlet: None,
         };
-        let t = Instant::now();
-        let momentum_assembled = momentum_projection.assemble(mesh, &momentum_input);
-        let momentum_assembly_seconds = t.elapsed().as_secs_f64();
         let (prepared, (momentum, momentum_seconds)) = rayon::join(
             || assembled.and_then(|()| stokes.factor_matrix()),
             || {
                 let t = Instant::now();
-                let out = momentum_assembled
-                    .and_then(|()| momentum_projection.solve_assembled(mesh, &momentum_input));
-                (out, momentum_assembly_seconds + t.elapsed().as_secs_f64())
+                let out = momentum_projection.project(mesh, &momentum_input);
+                (out, t.elapsed().as_secs_f64())
             },
         );
         let stokes_err = |e: crate::stokes::StokesError| FlowError::Numerical {
