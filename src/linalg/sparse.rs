@@ -9,6 +9,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SymbolicSparseColMat, SymbolicSparseColMatRef};
 use faer::{MatMut, Side};
+use rayon::prelude::*;
 
 /// Column-compressed pattern of an assembled (condensed) system plus, for every cell, the index
 /// into the value array of each entry of its local `d × d` matrix.
@@ -477,6 +478,8 @@ pub(crate) fn symbolic_cholesky(
 pub struct SymmetricSolver {
     /// `order[new] = old`: the elimination order.
     order: Vec<usize>,
+    /// `inverse[old] = new`.
+    inverse: Vec<usize>,
     engine: Engine,
     /// Right-hand sides in the elimination order.
     permuted_rhs: Vec<f64>,
@@ -561,6 +564,7 @@ impl SymmetricSolver {
         };
         Ok(SymmetricSolver {
             order,
+            inverse,
             engine,
             permuted_rhs: Vec::new(),
             factored: false,
@@ -703,10 +707,10 @@ impl SymmetricSolver {
         for c0 in (0..ncols).step_by(SOLVE_COLUMNS) {
             let c1 = (c0 + SOLVE_COLUMNS).min(ncols);
             for c in c0..c1 {
-                let (src, dst) = (&rhs[c * n..(c + 1) * n], &mut work[(c - c0) * n..]);
-                for (new, &old) in self.order.iter().enumerate() {
-                    dst[new] = src[old];
-                }
+                let (src, dst) = (&rhs[c * n..(c + 1) * n], &mut work[(c - c0) * n..][..n]);
+                dst.par_iter_mut()
+                    .zip(self.order.par_iter())
+                    .for_each(|(d, &old)| *d = src[old]);
             }
             let sub = MatMut::from_column_major_slice_mut(&mut work[..(c1 - c0) * n], n, c1 - c0);
             match &mut self.engine {
@@ -714,10 +718,13 @@ impl SymmetricSolver {
                 Engine::Split(f) => f.solve_in_place(sub),
             }
             for c in c0..c1 {
-                let (src, dst) = (&work[(c - c0) * n..(c - c0 + 1) * n], &mut rhs[c * n..]);
-                for (new, &old) in self.order.iter().enumerate() {
-                    dst[old] = src[new];
-                }
+                let (src, dst) = (
+                    &work[(c - c0) * n..(c - c0 + 1) * n],
+                    &mut rhs[c * n..][..n],
+                );
+                dst.par_iter_mut()
+                    .zip(self.inverse.par_iter())
+                    .for_each(|(d, &new)| *d = src[new]);
             }
         }
         self.permuted_rhs = work;
