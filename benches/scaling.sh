@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Scaling study of the two-phase step (issue: performance): `pmflow bench` on the seed's
 # Rayleigh–Taylor case at 15×60, 30×120 and 60×240 crossed cells (20 particles per cell), and
-# at 30×120 with 10, 20 and 40 particles per cell. Prints one table row per run; each run
+# at 30×120 and 60×240 with 10, 20 and 40 particles per cell. Prints one table row per run; each run
 # also leaves its bench.json in target/bench/<tag>/.
 #   bash benches/scaling.sh [STEPS]
 set -euo pipefail
@@ -27,3 +27,5 @@ run 30x120 --set 'mesh.cells=[30,120]'
 run 60x240
 run 30x120p10 --set 'mesh.cells=[30,120]' --set particles.per_cell=10
 run 30x120p40 --set 'mesh.cells=[30,120]' --set particles.per_cell=40
+run 60x240p10 --set particles.per_cell=10
+run 60x240p40 --set particles.per_cell=40
