@@ -45,6 +45,7 @@ fn view<'a>(p: &'a Particles, id: pmflow::particles::PropertyId) -> ParticleView
     ParticleView {
         x: &p.x,
         offsets: p.offsets(),
+        order: p.order(),
         values: p.property(id),
         dim: p.property_dim(id),
     }

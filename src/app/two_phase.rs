@@ -85,6 +85,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
     let view = ParticleView {
         x: &particles.x,
         offsets: particles.offsets(),
+        order: particles.order(),
         values: particles.property(slots.rho),
         dim: 1,
     };
@@ -271,7 +272,9 @@ pub fn restore(sim: &mut TwoPhase, ck: &Checkpoint) -> Result<(f64, f64), AppErr
         }
         p.property_mut(id).copy_from_slice(b);
     }
-    p.sort_by_cell();
+    // keep the checkpointed array order (only group by index): the run goes on exactly as the
+    // original did
+    p.group_by_cell();
     sim.particles = p;
     sim.slots = ParticleSlots {
         rho,

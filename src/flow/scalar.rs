@@ -110,6 +110,9 @@ impl ScalarTransport {
             &self.tableau,
         )
         .map_err(|source| FlowError::Locate { step, source })?;
+        if step % crate::particles::RESORT_INTERVAL == 0 {
+            self.particles.sort_by_cell();
+        }
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
         let t = Instant::now();
         let old = self.projection.cell_integrals(&self.psi);
@@ -121,6 +124,7 @@ impl ScalarTransport {
                     particles: ParticleView {
                         x: &self.particles.x,
                         offsets: self.particles.offsets(),
+                        order: self.particles.order(),
                         values: self.particles.property(self.value),
                         dim: 1,
                     },

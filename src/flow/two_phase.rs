@@ -281,6 +281,10 @@ impl TwoPhase {
             ),
         }
         .map_err(|source| FlowError::Locate { step, source })?;
+        // the arrays themselves are re-sorted by cell now and then, for locality
+        if step % crate::particles::RESORT_INTERVAL == 0 {
+            self.particles.sort_by_cell();
+        }
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
 
         // 2. density projection
@@ -304,6 +308,7 @@ impl TwoPhase {
                     particles: ParticleView {
                         x: &self.particles.x,
                         offsets: self.particles.offsets(),
+                        order: self.particles.order(),
                         values: self.particles.property(self.slots.rho),
                         dim: 1,
                     },
@@ -329,6 +334,7 @@ impl TwoPhase {
         let velocity_view = ParticleView {
             x: &self.particles.x,
             offsets: self.particles.offsets(),
+            order: self.particles.order(),
             values: self.particles.property(self.slots.velocity),
             dim: 2,
         };

@@ -139,7 +139,8 @@ pub struct AdvectReport {
 }
 
 /// Advects all particles over `dt` with `tableau` through `velocity`, tracking host cells, then
-/// removes escaped particles and re-sorts by cell.
+/// removes escaped particles and regroups them by cell ([`Particles::group_by_cell`]: an index,
+/// no particle data moves; a caller re-sorts the arrays now and then for locality).
 ///
 /// # Errors
 /// A particle whose path cannot be tracked and whose end point lies outside the mesh.
@@ -212,7 +213,7 @@ pub fn advect<V: VelocityField>(
     if n_escaped > 0 {
         particles.remove(&escaped);
     }
-    particles.sort_by_cell();
+    particles.group_by_cell();
     Ok(AdvectReport { escaped: n_escaped })
 }
 

@@ -13,4 +13,4 @@ pub use advect::{
 };
 pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
 pub use rng::Rng;
-pub use store::{Particles, PropertyId};
+pub use store::{Particles, PropertyId, RESORT_INTERVAL};

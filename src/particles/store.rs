@@ -1,5 +1,13 @@
 //! Structure-of-arrays particle storage: positions, host cells and property columns, grouped by
-//! host cell with CSR offsets after [`Particles::sort_by_cell`] (design.md §4).
+//! host cell with CSR offsets (design.md §4) — either with the arrays themselves sorted by cell
+//! ([`Particles::sort_by_cell`]) or through an index without moving any column
+//! ([`Particles::group_by_cell`]).
+
+/// Steps between physical re-sorts of the particle arrays ([`Particles::sort_by_cell`]) in the
+/// time loops; the steps in between only regroup by index. Keyed on the absolute step number,
+/// so that a run restarted from a checkpoint (which keeps the array order) repeats the original
+/// bit for bit.
+pub const RESORT_INTERVAL: usize = 16;
 
 /// Handle of a property column (returned by [`Particles::add_property`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -25,7 +33,15 @@ pub struct Particles {
     offsets: Vec<u32>,
     num_cells: usize,
     props: Vec<Property>,
+    /// The grouping (`offsets`, `order`) is valid.
+    #[serde(skip)]
     sorted: bool,
+    /// `order[offsets[c]..offsets[c + 1]]`: the particles of cell `c`, in increasing index
+    /// order ([`Particles::group_by_cell`]); empty when the arrays are sorted by cell.
+    #[serde(skip)]
+    order: Vec<u32>,
+    #[serde(skip)]
+    fill: Vec<u32>,
     #[serde(skip)]
     scratch: Vec<f64>,
     #[serde(skip)]
@@ -42,6 +58,8 @@ impl Particles {
             num_cells,
             props: Vec::new(),
             sorted: true,
+            order: Vec::new(),
+            fill: Vec::new(),
             scratch: Vec::new(),
             scratch_x: Vec::new(),
         }
@@ -114,16 +132,54 @@ impl Particles {
     /// Particles of cell `c` (valid after [`Particles::sort_by_cell`]).
     ///
     /// # Panics
-    /// If particles were added or moved since the last sort.
+    /// If particles were added or moved since the last sort, or are grouped by index only.
     #[inline]
     pub fn in_cell(&self, c: usize) -> std::ops::Range<usize> {
-        assert!(self.sorted, "particles must be sorted by cell");
+        assert!(
+            self.sorted && self.order.is_empty(),
+            "particles must be sorted by cell"
+        );
         self.offsets[c] as usize..self.offsets[c + 1] as usize
     }
-    /// CSR offsets of the cell grouping (`num_cells + 1`).
+    /// CSR offsets of the cell grouping (`num_cells + 1`): grouped positions
+    /// `offsets[c]..offsets[c + 1]` hold the particles of cell `c` (see [`Particles::order`]).
     pub fn offsets(&self) -> &[u32] {
-        assert!(self.sorted, "particles must be sorted by cell");
+        assert!(self.sorted, "particles must be grouped by cell");
         &self.offsets
+    }
+    /// The particle at each grouped position, or `None` when the arrays themselves are sorted
+    /// by cell (grouped position = particle index).
+    pub fn order(&self) -> Option<&[u32]> {
+        assert!(self.sorted, "particles must be grouped by cell");
+        (!self.order.is_empty()).then_some(&self.order[..])
+    }
+
+    /// Groups the particles by host cell without moving them: a stable counting sort of their
+    /// indices (4 bytes per particle, where [`Particles::sort_by_cell`] moves every column).
+    /// Within a cell the particles keep increasing index order, so sums over a cell's
+    /// particles are the same whether the arrays are sorted or only grouped.
+    pub fn group_by_cell(&mut self) {
+        use rayon::prelude::*;
+        let nc = self.num_cells;
+        self.offsets.iter_mut().for_each(|o| *o = 0);
+        for &c in &self.cell {
+            self.offsets[c as usize + 1] += 1;
+        }
+        for i in 0..nc {
+            self.offsets[i + 1] += self.offsets[i];
+        }
+        self.order.clear();
+        if !self.cell.par_windows(2).all(|w| w[0] <= w[1]) {
+            self.fill.clear();
+            self.fill.extend_from_slice(&self.offsets[..nc]);
+            self.order.resize(self.len(), 0);
+            for (p, &c) in self.cell.iter().enumerate() {
+                let slot = &mut self.fill[c as usize];
+                self.order[*slot as usize] = p as u32;
+                *slot += 1;
+            }
+        }
+        self.sorted = true;
     }
     /// Marks the grouping stale (after positions or cells were changed in place).
     pub fn mark_moved(&mut self) {
@@ -181,6 +237,7 @@ impl Particles {
             }
             self.scratch = buf;
         }
+        self.order.clear();
         self.sorted = true;
     }
 
@@ -240,6 +297,30 @@ mod tests {
             assert_eq!(p.property(id)[2 * q], i);
             assert_eq!(p.property(id)[2 * q + 1], 10.0 * i);
         }
+    }
+
+    #[test]
+    fn grouping_by_index_lists_the_same_particles_as_sorting() {
+        let cells = [2usize, 0, 1, 0, 2, 1, 1];
+        let mut p = Particles::new(3);
+        for (i, &c) in cells.iter().enumerate() {
+            p.push([i as f64, 0.0], c);
+        }
+        p.group_by_cell();
+        let order = p
+            .order()
+            .expect("unsorted arrays are grouped by index")
+            .to_vec();
+        assert_eq!(order, vec![1, 3, 2, 5, 6, 0, 4]);
+        let grouped: Vec<f64> = order.iter().map(|&q| p.x[q as usize][0]).collect();
+        p.sort_by_cell();
+        assert!(p.order().is_none());
+        let sorted: Vec<f64> = p.x.iter().map(|x| x[0]).collect();
+        assert_eq!(grouped, sorted);
+        assert_eq!(p.offsets(), &[0, 2, 5, 7]);
+        // sorted arrays need no index
+        p.group_by_cell();
+        assert!(p.order().is_none());
     }
 
     #[test]

@@ -25,8 +25,11 @@ use crate::mesh::Mesh;
 pub struct ParticleView<'a> {
     /// Positions.
     pub x: &'a [[f64; 2]],
-    /// `offsets[c]..offsets[c+1]` are the particles of cell `c`.
+    /// Grouped positions `offsets[c]..offsets[c+1]` hold the particles of cell `c`.
     pub offsets: &'a [u32],
+    /// The particle at each grouped position (`None`: the particle index itself, i.e. the
+    /// arrays are sorted by cell).
+    pub order: Option<&'a [u32]>,
     /// Property values, `dim` per particle.
     pub values: &'a [f64],
     /// Values per particle.
@@ -116,7 +119,8 @@ fn contributions_sized<const N: usize>(
     let g = mesh.cell_geometry(c);
     let range = particles.offsets[c] as usize..particles.offsets[c + 1] as usize;
     let mut phi = [0.0; MAX_BASIS];
-    for p in range.clone() {
+    for i in range.clone() {
+        let p = particles.order.map_or(i, |o| o[i] as usize);
         basis.eval_into(g.to_reference(particles.x[p]), &mut phi);
         let vals = &particles.values[p * d..(p + 1) * d];
         for i in 0..n {
