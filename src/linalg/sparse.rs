@@ -300,7 +300,6 @@ impl ScatterPlan {
     /// `y = A x` for a matrix with this (symmetric) pattern and symmetric values; row `i` of
     /// `y` is computed from column `i` (parallel, deterministic).
     pub fn matvec(&self, values: &[f64], x: &[f64], y: &mut [f64]) {
-        use rayon::prelude::*;
         y.par_iter_mut().enumerate().for_each(|(col, yc)| {
             let mut s = 0.0;
             for k in self.col_ptr[col]..self.col_ptr[col + 1] {
@@ -336,13 +335,13 @@ impl GatherPlan {
     /// columns get nothing; their diagonal is set by
     /// [`ScatterPlan::finish_constraints_matrix`]).
     pub fn assemble(&self, locals: &[f64], values: &mut [f64]) {
-        use rayon::prelude::*;
+        const BLOCK: usize = 4096;
         assert_eq!(values.len() + 1, self.ptr.len());
         values
-            .par_chunks_mut(4096)
+            .par_chunks_mut(BLOCK)
             .enumerate()
             .for_each(|(block, out)| {
-                let k0 = block * 4096;
+                let k0 = block * BLOCK;
                 for (dk, v) in out.iter_mut().enumerate() {
                     let range = self.ptr[k0 + dk] as usize..self.ptr[k0 + dk + 1] as usize;
                     let mut sum = 0.0;
@@ -474,7 +473,7 @@ pub(crate) fn symbolic_cholesky(
 /// A sparse symmetric direct solver for one [`ScatterPlan`]: the symbolic analysis (ordering,
 /// elimination tree, supernodes) is done once, numeric factorisations reuse it and its
 /// buffers. With a nested-dissection order the matrix is split at the top separator and its
-/// two halves are factored side by side ([`super::factor::SplitFactor`]).
+/// two halves are factored side by side (`SplitFactor` in `linalg/factor.rs`).
 pub struct SymmetricSolver {
     /// `order[new] = old`: the elimination order.
     order: Vec<usize>,

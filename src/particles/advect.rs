@@ -1,6 +1,6 @@
 //! Explicit Runge–Kutta particle advection through a frozen velocity field
 //! (algorithm.md §10.1). Every stage position is a displacement from `x^n`, tracked through the
-//! mesh (so each stage reflects independently at closed walls, §10.3 [R]).
+//! mesh (so each stage reflects independently at closed walls, §10.3 \[R\]).
 
 use super::locate::{LocateError, TrackResult, Tracker};
 use super::store::Particles;
@@ -131,6 +131,35 @@ impl VelocityField for AffineVelocity {
     }
 }
 
+/// A `[DG P_k]²` field evaluated the fastest available way: through its affine form for
+/// `k = 1` ([`AffineVelocity`]), with the host cell's nodal basis otherwise ([`DgVelocity`]).
+pub enum CellVelocity<'a> {
+    /// `k = 1`.
+    Affine(AffineVelocity),
+    /// Any degree.
+    Nodal(DgVelocity<'a>),
+}
+
+impl<'a> CellVelocity<'a> {
+    /// The evaluator of `field` (basis `basis`) on `mesh`.
+    pub fn new(mesh: &'a Mesh, basis: &'a LagrangeTriangle, field: &'a DgField) -> Self {
+        match AffineVelocity::new(mesh, basis, field) {
+            Some(affine) => CellVelocity::Affine(affine),
+            None => CellVelocity::Nodal(DgVelocity { mesh, basis, field }),
+        }
+    }
+}
+
+impl VelocityField for CellVelocity<'_> {
+    #[inline]
+    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2] {
+        match self {
+            CellVelocity::Affine(v) => v.velocity(cell, x),
+            CellVelocity::Nodal(v) => v.velocity(cell, x),
+        }
+    }
+}
+
 /// Outcome of an advection step.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct AdvectReport {
@@ -140,7 +169,8 @@ pub struct AdvectReport {
 
 /// Advects all particles over `dt` with `tableau` through `velocity`, tracking host cells, then
 /// removes escaped particles and regroups them by cell ([`Particles::group_by_cell`]: an index,
-/// no particle data moves; a caller re-sorts the arrays now and then for locality).
+/// no particle data moves; time loops re-sort the arrays now and then for locality,
+/// [`Particles::resort_on_schedule`]).
 ///
 /// # Errors
 /// A particle whose path cannot be tracked and whose end point lies outside the mesh.

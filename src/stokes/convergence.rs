@@ -103,7 +103,7 @@ impl OneOrMany {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FacetVelocityKind {
-    /// CG[facet] (`TraceKind::Continuous`).
+    /// CG\[facet\] (`TraceKind::Continuous`).
     Continuous,
     /// DGT (`TraceKind::Discontinuous`).
     Discontinuous,

@@ -68,7 +68,7 @@ pub struct StokesParameters {
     pub degree: usize,
     /// Interior penalty `α` of the `2μα/h_K` terms (reference value `6k²`).
     pub penalty: f64,
-    /// Facet velocity space: `Continuous` (CG[facet], the applications) or `Discontinuous`
+    /// Facet velocity space: `Continuous` (CG\[facet\], the applications) or `Discontinuous`
     /// (DGT, the reference unit tests).
     pub facet_velocity: TraceKind,
     /// `P_fs` of the penalty free-slip term `(P_fs/h_K)(ū·n)(w̄·n)` (reference `1e12`).
@@ -92,7 +92,7 @@ pub struct StokesParameters {
 }
 
 impl StokesParameters {
-    /// Reference parameters for degree `k`: `α = 6k²`, CG[facet] velocity, `P_fs = 1e12`,
+    /// Reference parameters for degree `k`: `α = 6k²`, CG\[facet\] velocity, `P_fs = 1e12`,
     /// force rule of degree `2k + 2`, at most one refinement step (when the relative residual
     /// exceeds `1e-12`), residual tolerance `1e-10`.
     pub fn new(k: usize) -> Self {

@@ -10,7 +10,7 @@
 //! removed (§8.4) — so a sign-prescribed `LDLᵀ` exists for every symmetric ordering. Measured:
 //! relative residuals 2.6e-14 on the 57 600-cell benchmark and ≤ 6e-13 in every test (steady,
 //! Backward Euler, variable ρ and μ, periodic, traction-free, strong and penalty free slip with
-//! `P_fs = 1e12`, k = 1…3, CG[facet] and DGT), with no refinement step needed. A breakdown
+//! `P_fs = 1e12`, k = 1…3, CG\[facet\] and DGT), with no refinement step needed. A breakdown
 //! (regularised pivots) would show up as a residual above
 //! [`StokesParameters::residual_tolerance`](super::StokesParameters) and is reported as
 //! [`StokesError::Inaccurate`] rather than returned silently.
