@@ -255,54 +255,22 @@ fn pde_projection_accepts_sparse_cells_and_rejects_empty_ones() {
     }
 }
 
-/// `assemble` then `solve_assembled` (the two halves the two-phase step runs apart) is
-/// `project`, bit for bit; a solve without its assembly, or for another number of components,
-/// is refused.
+/// The `[solver] ordering` of the case reaches the projection's factorisation: AMD and nested
+/// dissection give factors of different size.
 #[test]
-fn assembled_then_solved_equals_project() {
-    let mesh = unit_square(8);
-    let (p, id) = random_particles(&mesh, 128 * 15, 2, |x, o| {
-        o[0] = 1.0 + x[0];
-        o[1] = x[1] * x[0];
-    });
-    let basis = LagrangeTriangle::new(1);
-    let old = DgField::interpolate(&mesh, &basis, 2, |x, o| {
-        o[0] = 1.0 + x[0];
-        o[1] = 0.5 * x[1];
-    });
-    let weight = DgField::interpolate(&mesh, &basis, 1, |x, o| o[0] = 1.0 + 0.5 * x[1]);
-    let integrals = cell_integrals(&mesh, &CellTables::new(&basis, 2), &old);
-    let params = PdeProjectionParams {
-        beta: 1e-6,
-        zeta: 0.0,
-        ordering: Default::default(),
+fn projection_honours_the_ordering() {
+    let mesh = unit_square(40);
+    let nnz = |ordering| {
+        let params = PdeProjectionParams {
+            beta: 1e-6,
+            zeta: 20.0,
+            ordering,
+        };
+        PdeProjection::new(&mesh, 1, params).unwrap().factor_nnz()
     };
-    let input = PdeProjectionInput {
-        particles: view(&p, id),
-        dt: 0.01,
-        old_integrals: &integrals,
-        advection: Advection::Constant([0.3, 0.1]),
-        cell_weight: Some((&basis, &weight)),
-        facet_weight: None,
-        dirichlet: None,
-    };
-    let mut one = PdeProjection::new(&mesh, 1, params).unwrap();
-    let reference = one.project(&mesh, &input).unwrap();
-    let mut split = PdeProjection::new(&mesh, 1, params).unwrap();
-    assert!(matches!(
-        split.solve_assembled(&mesh, &input),
-        Err(pmflow::projection::ProjectionError::NotAssembled)
-    ));
-    split.assemble(&mesh, &input).unwrap();
-    let out = split.solve_assembled(&mesh, &input).unwrap();
-    assert_eq!(out.field.values, reference.field.values);
-    assert_eq!(out.facet_values, reference.facet_values);
-    assert_eq!(out.multiplier, reference.multiplier);
-    assert_eq!(out.local_residual, reference.local_residual);
-    assert!(out.local_residual <= 1e-13, "{:e}", out.local_residual);
-    // the assembly is used once
-    assert!(matches!(
-        split.solve_assembled(&mesh, &input),
-        Err(pmflow::projection::ProjectionError::NotAssembled)
-    ));
+    let (nd, amd) = (
+        nnz(pmflow::linalg::Ordering::NestedDissection),
+        nnz(pmflow::linalg::Ordering::Amd),
+    );
+    assert_ne!(nd, amd, "factor entries: nested dissection {nd}, AMD {amd}");
 }

@@ -110,9 +110,7 @@ impl ScalarTransport {
             &self.tableau,
         )
         .map_err(|source| FlowError::Locate { step, source })?;
-        if step % crate::particles::RESORT_INTERVAL == 0 {
-            self.particles.sort_by_cell();
-        }
+        self.particles.resort_on_schedule(step);
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
         let t = Instant::now();
         let old = self.projection.cell_integrals(&self.psi);

@@ -13,8 +13,7 @@ use super::{FlowError, Phase, PhaseTimes};
 use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
 use crate::mesh::Mesh;
 use crate::particles::{
-    advect, AffineVelocity, ButcherTableau, DgVelocity, Particles, PropertyId, Tracker,
-    VelocityField,
+    advect, ButcherTableau, CellVelocity, Particles, PropertyId, Tracker, VelocityField,
 };
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
@@ -257,34 +256,16 @@ impl TwoPhase {
         let proj_err = |source| FlowError::Projection { step, source };
         // 1. advection through the frozen cell velocity u_h^n
         let t = Instant::now();
-        let dg = DgVelocity {
-            mesh: &self.mesh,
-            basis: &self.basis,
-            field: &self.state.velocity,
-        };
-        match AffineVelocity::new(&self.mesh, &self.basis, &self.state.velocity) {
-            Some(affine) => advect(
-                &self.mesh,
-                &self.tracker,
-                &mut self.particles,
-                &affine,
-                dt,
-                &self.params.tableau,
-            ),
-            None => advect(
-                &self.mesh,
-                &self.tracker,
-                &mut self.particles,
-                &dg,
-                dt,
-                &self.params.tableau,
-            ),
-        }
+        advect(
+            &self.mesh,
+            &self.tracker,
+            &mut self.particles,
+            &CellVelocity::new(&self.mesh, &self.basis, &self.state.velocity),
+            dt,
+            &self.params.tableau,
+        )
         .map_err(|source| FlowError::Locate { step, source })?;
-        // the arrays themselves are re-sorted by cell now and then, for locality
-        if step % crate::particles::RESORT_INTERVAL == 0 {
-            self.particles.sort_by_cell();
-        }
+        self.particles.resort_on_schedule(step);
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
 
         // 2. density projection
@@ -515,20 +496,12 @@ impl TwoPhase {
         let (x, cell, up, inc) = self
             .particles
             .split_two_properties_mut(slots.velocity, slots.increment);
-        // the increment is a [DG P1]² field for k = 1: evaluated through its affine form
-        let affine = AffineVelocity::new(mesh, basis, du);
+        let increment = CellVelocity::new(mesh, basis, du);
         up.par_chunks_mut(2)
             .zip(inc.par_chunks_mut(2))
             .zip(x.par_iter().zip(cell.par_iter()))
             .for_each(|((u, od), (x, c))| {
-                let d = match &affine {
-                    Some(a) => a.velocity(*c as usize, *x),
-                    None => {
-                        let mut d = [0.0; 2];
-                        du.eval(mesh, basis, *c as usize, *x, &mut d);
-                        d
-                    }
-                };
+                let d = increment.velocity(*c as usize, *x);
                 for k in 0..2 {
                     u[k] += if step == 1 {
                         d[k]

@@ -587,19 +587,10 @@ mod tests {
     use crate::linalg::{dissect, Factorization, ScatterPlan, SymmetricSolver};
 
     /// Bilinear-element pattern of an `n × n` grid of squares, the cell centres, and values
-    /// with `signs[d]`·(4 + …) on the diagonal plus a small symmetric random coupling: SPD for
+    /// with `signs[d]`·(1 + |r|) on the diagonal plus a small symmetric random coupling: SPD for
     /// all-positive signs, quasi-definite otherwise.
     fn system(n: usize, signs: &[i8]) -> (ScatterPlan, Vec<[f64; 2]>, Vec<f64>) {
-        let v = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-        let mut dofs = Vec::new();
-        let mut pts = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                dofs.extend([v(i, j), v(i + 1, j), v(i, j + 1), v(i + 1, j + 1)]);
-                pts.push([i as f64 + 0.5, j as f64 + 0.5]);
-            }
-        }
-        let plan = ScatterPlan::build((n + 1) * (n + 1), 4, &dofs);
+        let (plan, pts) = crate::linalg::bilinear_grid(n);
         let mut values = plan.zero_values();
         let mut rhs = vec![0.0; plan.num_dofs()];
         let mut seed = 12345u64;
@@ -610,7 +601,7 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         for c in 0..n * n {
-            let cd = &dofs[c * 4..(c + 1) * 4];
+            let cd = plan.cell_dofs(c);
             let mut a = [0.0; 16];
             for i in 0..4 {
                 for j in 0..i {

@@ -28,3 +28,19 @@ pub enum LinalgError {
     #[error("sparse factorisation failed: {0}")]
     Factorization(String),
 }
+
+/// Test fixture: the bilinear-element pattern of an `n × n` grid of unit squares and the
+/// square centres.
+#[cfg(test)]
+pub(crate) fn bilinear_grid(n: usize) -> (ScatterPlan, Vec<[f64; 2]>) {
+    let v = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    let mut dofs = Vec::new();
+    let mut pts = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            dofs.extend([v(i, j), v(i + 1, j), v(i, j + 1), v(i + 1, j + 1)]);
+            pts.push([i as f64 + 0.5, j as f64 + 0.5]);
+        }
+    }
+    (ScatterPlan::build((n + 1) * (n + 1), 4, &dofs), pts)
+}

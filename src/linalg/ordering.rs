@@ -186,23 +186,9 @@ mod tests {
     use super::*;
     use crate::linalg::{Factorization, SymmetricSolver};
 
-    /// Bilinear-element pattern of an `n × n` grid of squares: `(plan, cell centres)`.
-    fn grid(n: usize) -> (ScatterPlan, Vec<[f64; 2]>) {
-        let v = |i: usize, j: usize| (j * (n + 1) + i) as u32;
-        let mut dofs = Vec::new();
-        let mut pts = Vec::new();
-        for j in 0..n {
-            for i in 0..n {
-                dofs.extend([v(i, j), v(i + 1, j), v(i, j + 1), v(i + 1, j + 1)]);
-                pts.push([i as f64 + 0.5, j as f64 + 0.5]);
-            }
-        }
-        (ScatterPlan::build((n + 1) * (n + 1), 4, &dofs), pts)
-    }
-
     #[test]
     fn nested_dissection_is_a_permutation_with_less_fill_than_amd() {
-        let (plan, pts) = grid(120);
+        let (plan, pts) = crate::linalg::bilinear_grid(120);
         let order = nested_dissection(&plan, &pts);
         let mut seen = vec![false; plan.num_dofs()];
         for &d in &order {

@@ -8,9 +8,9 @@ pub mod seed;
 pub mod store;
 
 pub use advect::{
-    advect, AdvectReport, AffineVelocity, ButcherTableau, ConstantVelocity, DgVelocity,
-    VelocityField,
+    advect, AdvectReport, AffineVelocity, ButcherTableau, CellVelocity, ConstantVelocity,
+    DgVelocity, VelocityField,
 };
 pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
 pub use rng::Rng;
-pub use store::{Particles, PropertyId, RESORT_INTERVAL};
+pub use store::{Particles, PropertyId};

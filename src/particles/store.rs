@@ -3,11 +3,9 @@
 //! ([`Particles::sort_by_cell`]) or through an index without moving any column
 //! ([`Particles::group_by_cell`]).
 
-/// Steps between physical re-sorts of the particle arrays ([`Particles::sort_by_cell`]) in the
-/// time loops; the steps in between only regroup by index. Keyed on the absolute step number,
-/// so that a run restarted from a checkpoint (which keeps the array order) repeats the original
-/// bit for bit.
-pub const RESORT_INTERVAL: usize = 16;
+/// Steps between physical re-sorts of the particle arrays in the time loops
+/// ([`Particles::resort_on_schedule`]).
+const RESORT_INTERVAL: usize = 16;
 
 /// Handle of a property column (returned by [`Particles::add_property`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -152,6 +150,17 @@ impl Particles {
     pub fn order(&self) -> Option<&[u32]> {
         assert!(self.sorted, "particles must be grouped by cell");
         (!self.order.is_empty()).then_some(&self.order[..])
+    }
+
+    /// The time loops' locality policy, after the particles moved in step `step` (and were
+    /// grouped): every 16th step the arrays themselves are sorted by cell,
+    /// the steps in between keep the index grouping. Keyed on the absolute step, so that a run
+    /// restarted from a checkpoint (which keeps the array order) repeats the original bit for
+    /// bit.
+    pub fn resort_on_schedule(&mut self, step: usize) {
+        if step % RESORT_INTERVAL == 0 {
+            self.sort_by_cell();
+        }
     }
 
     /// Groups the particles by host cell without moving them: a stable counting sort of their

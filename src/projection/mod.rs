@@ -78,9 +78,6 @@ pub enum ProjectionError {
         /// Cell index.
         cell: usize,
     },
-    /// `solve_assembled` without a preceding `assemble` for this mesh and input.
-    #[error("projection solve without a matching assembly")]
-    NotAssembled,
 }
 
 /// Particle Gram matrix `N_p` (`n × n`, row-major) and right sides `Q_p` (`n × dim`, row-major)
@@ -119,8 +116,8 @@ fn contributions_sized<const N: usize>(
     let g = mesh.cell_geometry(c);
     let range = particles.offsets[c] as usize..particles.offsets[c + 1] as usize;
     let mut phi = [0.0; MAX_BASIS];
-    for i in range.clone() {
-        let p = particles.order.map_or(i, |o| o[i] as usize);
+    for slot in range.clone() {
+        let p = particles.order.map_or(slot, |o| o[slot] as usize);
         basis.eval_into(g.to_reference(particles.x[p]), &mut phi);
         let vals = &particles.values[p * d..(p + 1) * d];
         for i in 0..n {

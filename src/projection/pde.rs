@@ -22,8 +22,7 @@ use crate::fem::{
     MAX_BASIS,
 };
 use crate::linalg::{
-    Constraints, Factorization, GatherPlan, ReusePolicy, SaddleFactor, ScatterPlan, SolveInfo,
-    SymmetricSolver,
+    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };
 use crate::mesh::Mesh;
 use rayon::prelude::*;
@@ -147,15 +146,12 @@ pub struct PdeProjection {
     values: Vec<f64>,
     reuse: Option<ReusePolicy>,
     last_solve: SolveInfo,
-    /// Right-hand sides of the last [`PdeProjection::assemble`], awaiting their solve.
-    assembled: Option<Assembled>,
 }
 
-/// What [`PdeProjection::assemble`] leaves for [`PdeProjection::solve_assembled`] (the matrix
-/// values stay in `PdeProjection::values`).
+/// What [`PdeProjection::assemble`] leaves for [`PdeProjection::solve_assembled`] besides the
+/// matrix values (kept in `PdeProjection::values`) and the per-cell records.
 struct Assembled {
     rhs: Vec<f64>,
-    components: usize,
     seconds: f64,
 }
 
@@ -173,11 +169,9 @@ struct FixedTerms {
 /// Per-thread scratch of the cell kernel.
 #[derive(Default)]
 struct Scratch {
-    saddle: SaddleFactor,
     a: Vec<f64>,
     g: Vec<f64>,
     c: Vec<f64>,
-    col: Vec<f64>,
 }
 
 /// The scalar weight field `wf` (basis `wb`) at quadrature point `q` of `ct` in cell `c`: from
@@ -195,18 +189,22 @@ fn weight_at(wb: &LagrangeTriangle, wf: &DgField, c: usize, ct: &CellTables, q: 
     }
 }
 
-/// Static condensation of one local system at compile-time sizes (`N = dim P_k`, `F` facet
-/// dofs): `K = [[A, g], [gᵀ, 0]]` (`a`: `A`, `N × N` SPD; `g`: the constraint column), `C`
-/// (`c`, `(N + 1) × F` row-major, last row the constraint row), right sides
-/// `f = [q; s]` (`q`: `N × dim`, `s = old`); writes `Y = K⁻¹ C` (`y`), `z = K⁻¹ f` (`z`),
-/// `sc −= Cᵀ Y` and `sr = −Cᵀ z`. The same algebra as [`SaddleFactor`] (Schur complement
-/// `S = gᵀ A⁻¹ g`), so the constraint row of every solve holds to round-off.
+/// Static condensation of one local system (`n = dim P_k`, `f` facet dofs):
+/// `K = [[A, g], [gᵀ, 0]]` (`a`: `A`, `n × n` SPD; `g`: the constraint column), `C` (`c`,
+/// `(n + 1) × f` row-major, last row the constraint row), right sides `[q; old]` (`q`:
+/// `n × dim`); writes `Y = K⁻¹ C` (`y`), `z = K⁻¹ [q; old]` (`z`), `sc −= Cᵀ Y` and
+/// `sr = −Cᵀ z`. By the Schur complement `S = gᵀ A⁻¹ g` of the constraint, so the constraint
+/// row of every solve holds to round-off (algorithm.md §5.6).
+///
+/// Work arrays hold `CAP ≥ n` entries; `N, F > 0` fix `(n, f)` at compile time (k = 1:
+/// loops unrolled), `N = F = 0` reads them from the arguments: the same code for every degree.
 ///
 /// # Errors
 /// A pivot of `A` or `S` below the relative tolerance [`UNISOLVENCE_TOL`].
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn condense_sized<const N: usize, const F: usize>(
+fn condense_local<const CAP: usize, const N: usize, const F: usize>(
+    (n, f): (usize, usize),
     a: &[f64],
     g: &[f64],
     c: &[f64],
@@ -217,12 +215,14 @@ fn condense_sized<const N: usize, const F: usize>(
     sc: &mut [f64],
     sr: &mut [f64],
 ) -> Result<(), ()> {
+    let (n, f) = if N == 0 { (n, f) } else { (N, F) };
+    assert!(n <= CAP, "local system larger than the work arrays");
     let dim = old.len();
     // A = L Lᵀ
-    let mut l = [[0.0f64; N]; N];
-    let scale = (0..N).map(|i| a[i * N + i].abs()).fold(0.0, f64::max);
-    for j in 0..N {
-        let mut d = a[j * N + j];
+    let mut l = [[0.0f64; CAP]; CAP];
+    let scale = (0..n).map(|i| a[i * n + i].abs()).fold(0.0, f64::max);
+    for j in 0..n {
+        let mut d = a[j * n + j];
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
@@ -231,91 +231,110 @@ fn condense_sized<const N: usize, const F: usize>(
         }
         let d = d.sqrt();
         l[j][j] = d;
-        for i in j + 1..N {
-            let mut s = a[i * N + j];
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
             for k in 0..j {
                 s -= l[i][k] * l[j][k];
             }
             l[i][j] = s / d;
         }
     }
-    let solve = |b: &mut [f64; N]| {
-        for i in 0..N {
+    let solve = |b: &mut [f64; CAP]| {
+        for i in 0..n {
             let mut s = b[i];
             for k in 0..i {
                 s -= l[i][k] * b[k];
             }
             b[i] = s / l[i][i];
         }
-        for i in (0..N).rev() {
+        for i in (0..n).rev() {
             let mut s = b[i];
-            for k in i + 1..N {
+            for k in i + 1..n {
                 s -= l[k][i] * b[k];
             }
             b[i] = s / l[i][i];
         }
     };
     // W = A⁻¹ g, S = gᵀ W
-    let mut w = [0.0f64; N];
-    w.copy_from_slice(&g[..N]);
+    let mut w = [0.0f64; CAP];
+    w[..n].copy_from_slice(&g[..n]);
     solve(&mut w);
-    let schur: f64 = (0..N).map(|i| g[i] * w[i]).sum();
+    let schur: f64 = (0..n).map(|i| g[i] * w[i]).sum();
     if !(schur > UNISOLVENCE_TOL * schur.abs()) {
         return Err(());
     }
     // K⁻¹ [r; t] = [A⁻¹r − W y; y], y = (gᵀ A⁻¹ r − t) / S
-    let saddle = |r: &mut [f64; N], t: f64| -> f64 {
+    let saddle = |r: &mut [f64; CAP], t: f64| -> f64 {
         solve(r);
         let mut v = -t;
-        for i in 0..N {
+        for i in 0..n {
             v += g[i] * r[i];
         }
         let yv = v / schur;
-        for i in 0..N {
+        for i in 0..n {
             r[i] -= w[i] * yv;
         }
         yv
     };
-    for col in 0..F {
-        let mut r = [0.0f64; N];
-        for i in 0..N {
-            r[i] = c[i * F + col];
+    for col in 0..f {
+        let mut r = [0.0f64; CAP];
+        for i in 0..n {
+            r[i] = c[i * f + col];
         }
-        let yv = saddle(&mut r, c[N * F + col]);
-        for i in 0..N {
-            y[i * F + col] = r[i];
+        let yv = saddle(&mut r, c[n * f + col]);
+        for i in 0..n {
+            y[i * f + col] = r[i];
         }
-        y[N * F + col] = yv;
+        y[n * f + col] = yv;
     }
     for comp in 0..dim {
-        let mut r = [0.0f64; N];
-        for i in 0..N {
+        let mut r = [0.0f64; CAP];
+        for i in 0..n {
             r[i] = q[i * dim + comp];
         }
         let yv = saddle(&mut r, old[comp]);
-        for i in 0..N {
+        for i in 0..n {
             z[i * dim + comp] = r[i];
         }
-        z[N * dim + comp] = yv;
+        z[n * dim + comp] = yv;
     }
     // B − Cᵀ Y and −Cᵀ z
-    for r in 0..F {
-        for col in 0..F {
+    for r in 0..f {
+        for col in 0..f {
             let mut v = 0.0;
-            for i in 0..=N {
-                v += c[i * F + r] * y[i * F + col];
+            for i in 0..=n {
+                v += c[i * f + r] * y[i * f + col];
             }
-            sc[r * F + col] -= v;
+            sc[r * f + col] -= v;
         }
         for comp in 0..dim {
             let mut v = 0.0;
-            for i in 0..=N {
-                v += c[i * F + r] * z[i * dim + comp];
+            for i in 0..=n {
+                v += c[i * f + r] * z[i * dim + comp];
             }
             sr[r * dim + comp] = -v;
         }
     }
     Ok(())
+}
+
+/// [`condense_local`] at run-time sizes, kept out of line so that the k = 1 cell kernel stays
+/// small (inlined into it, this copy made the density projection's assembly ≈ 10 % slower).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn condense_any_degree(
+    sizes: (usize, usize),
+    a: &[f64],
+    g: &[f64],
+    c: &[f64],
+    q: &[f64],
+    old: &[f64],
+    y: &mut [f64],
+    z: &mut [f64],
+    sc: &mut [f64],
+    sr: &mut [f64],
+) -> Result<(), ()> {
+    condense_local::<MAX_BASIS, 0, 0>(sizes, a, g, c, q, old, y, z, sc, sr)
 }
 
 impl PdeProjection {
@@ -335,7 +354,7 @@ impl PdeProjection {
         let solver = SymmetricSolver::analyse_with(
             &plan,
             Factorization::Cholesky,
-            crate::linalg::Ordering::NestedDissection,
+            params.ordering,
             &mesh.cell_centroids(),
         )
         .map_err(|e| ProjectionError::Solver(e.to_string()))?;
@@ -369,7 +388,6 @@ impl PdeProjection {
             values: Vec::new(),
             reuse: None,
             last_solve: SolveInfo::default(),
-            assembled: None,
             basis,
             trace,
             cell_tables,
@@ -568,7 +586,7 @@ impl PdeProjection {
     }
 
     /// Solves one projection (algorithm.md §5.5) and returns the new fields:
-    /// [`PdeProjection::assemble`] then [`PdeProjection::solve_assembled`].
+    /// the local systems and the global assembly, then the global solve and back substitution.
     ///
     /// # Errors
     /// A cell with too few or degenerate particles, or a failed global factorisation.
@@ -577,22 +595,18 @@ impl PdeProjection {
         mesh: &Mesh,
         input: &PdeProjectionInput,
     ) -> Result<PdeProjectionOutput, ProjectionError> {
-        self.assemble(mesh, input)?;
-        self.solve_assembled(mesh, input)
+        let assembled = self.assemble(mesh, input)?;
+        self.solve_assembled(mesh, input, assembled)
     }
 
     /// The first half of [`PdeProjection::project`]: the local systems of every cell (rayon
-    /// over cells), their condensation and the scatter of the global matrix and right-hand
-    /// sides, kept for [`PdeProjection::solve_assembled`] with the same `input`.
-    ///
-    /// # Errors
-    /// An empty cell, or a singular local system (with its cell).
-    pub fn assemble(
+    /// over cells), their condensation and the assembly of the global matrix and right-hand
+    /// sides.
+    fn assemble(
         &mut self,
         mesh: &Mesh,
         input: &PdeProjectionInput,
-    ) -> Result<(), ProjectionError> {
-        self.assembled = None;
+    ) -> Result<Assembled, ProjectionError> {
         let t0 = Instant::now();
         let dim = input.particles.dim;
         let k = self.degree();
@@ -626,7 +640,6 @@ impl PdeProjection {
                 s.a.resize(n * n, 0.0);
                 s.g.resize(n, 0.0);
                 s.c.resize(nl * nfd, 0.0);
-                s.col.resize(nl.max(nfd), 0.0);
                 let mut qp = [0.0; MAX_BASIS * 2];
                 let found =
                     particle_contributions(mesh, basis, &input.particles, c, &mut s.a, &mut qp);
@@ -680,73 +693,32 @@ impl PdeProjection {
                     degree: k,
                 };
                 let old = &input.old_integrals[c * dim..(c + 1) * dim];
+                let (a, g, cm) = (&s.a[..], &s.g[..], &s.c[..]);
                 if (n, nfd) == (3, 6) {
-                    // k = 1 at compile-time sizes
-                    condense_sized::<3, 6>(&s.a, &s.g, &s.c, &qp, old, y, z, sc, sr)
-                        .map_err(|_| singular())?;
+                    condense_local::<3, 3, 6>((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
                 } else {
-                    s.saddle
-                        .factor(&s.a, &s.g, n, 1, UNISOLVENCE_TOL)
-                        .map_err(|_| singular())?;
-                    // Y = K⁻¹ C (column by column)
-                    for col in 0..nfd {
-                        for i in 0..nl {
-                            s.col[i] = s.c[i * nfd + col];
-                        }
-                        s.saddle.solve_in_place(&mut s.col[..nl]);
-                        for i in 0..nl {
-                            y[i * nfd + col] = s.col[i];
-                        }
-                    }
-                    // z = K⁻¹ f
-                    for comp in 0..dim {
-                        for i in 0..n {
-                            s.col[i] = qp[i * dim + comp];
-                        }
-                        s.col[n] = old[comp];
-                        s.saddle.solve_in_place(&mut s.col[..nl]);
-                        for i in 0..nl {
-                            z[i * dim + comp] = s.col[i];
-                        }
-                    }
-                    // condensed matrix B − Cᵀ Y and right side −Cᵀ z
-                    for r in 0..nfd {
-                        for col in 0..nfd {
-                            let mut v = 0.0;
-                            for i in 0..nl {
-                                v += s.c[i * nfd + r] * y[i * nfd + col];
-                            }
-                            sc[r * nfd + col] -= v;
-                        }
-                        for comp in 0..dim {
-                            let mut v = 0.0;
-                            for i in 0..nl {
-                                v += s.c[i * nfd + r] * z[i * dim + comp];
-                            }
-                            sr[r * dim + comp] = -v;
-                        }
-                    }
+                    condense_any_degree((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
                 }
+                .map_err(|_| singular())?;
                 Ok(())
             })?;
-        // the matrix by the parallel gather (unconstrained) or the serial scatter, both in
-        // cell order (deterministic); the right-hand sides serially
+        // the matrix: the parallel gather, or with constraints the serial scatter (both in cell
+        // order, deterministic); the right-hand sides serially
         let nd = self.trace.num_dofs;
         let mut values = std::mem::take(&mut self.values);
         values.resize(self.plan.nnz(), 0.0);
-        if input.dirichlet.is_none() {
-            self.gather.assemble(&self.condensed, &mut values);
-        } else {
-            values.iter_mut().for_each(|v| *v = 0.0);
+        match input.dirichlet {
+            None => self.gather.assemble(&self.condensed, &mut values),
+            Some(cons) => {
+                values.iter_mut().for_each(|v| *v = 0.0);
+                for (c, sc) in self.condensed.chunks_exact(nfd * nfd).enumerate() {
+                    self.plan.add_cell_matrix(c, sc, Some(cons), &mut values);
+                }
+            }
         }
         let mut rhs = vec![0.0; nd * dim];
         let mut lrhs = vec![0.0; nfd];
-        for c in 0..nc {
-            let sc = &self.condensed[c * nfd * nfd..(c + 1) * nfd * nfd];
-            if input.dirichlet.is_some() {
-                self.plan
-                    .add_cell_matrix(c, sc, input.dirichlet, &mut values);
-            }
+        for (c, sc) in self.condensed.chunks_exact(nfd * nfd).enumerate() {
             for comp in 0..dim {
                 for r in 0..nfd {
                     lrhs[r] = self.condensed_rhs[(c * nfd + r) * dim + comp];
@@ -766,38 +738,24 @@ impl PdeProjection {
             }
         }
         self.values = values;
-        self.assembled = Some(Assembled {
+        Ok(Assembled {
             rhs,
-            components: dim,
             seconds: t0.elapsed().as_secs_f64(),
-        });
-        Ok(())
+        })
     }
 
     /// The second half of [`PdeProjection::project`]: factorisation and solve of the global
-    /// system assembled by [`PdeProjection::assemble`] (called with the same `input`), back
-    /// substitution and the conservation check.
-    ///
-    /// # Errors
-    /// [`ProjectionError::NotAssembled`] without a matching assembly; a failed global
-    /// factorisation or a non-finite result.
-    pub fn solve_assembled(
+    /// system, back substitution and the conservation check.
+    fn solve_assembled(
         &mut self,
         mesh: &Mesh,
         input: &PdeProjectionInput,
+        Assembled {
+            mut rhs,
+            seconds: t_assemble,
+        }: Assembled,
     ) -> Result<PdeProjectionOutput, ProjectionError> {
         let dim = input.particles.dim;
-        let Some(Assembled {
-            mut rhs,
-            components,
-            seconds: t_assemble,
-        }) = self.assembled.take()
-        else {
-            return Err(ProjectionError::NotAssembled);
-        };
-        if components != dim || mesh.num_cells() != self.plan.num_cells() {
-            return Err(ProjectionError::NotAssembled);
-        }
         let k = self.degree();
         let n = dim_pk(k);
         let nfd = 3 * (k + 1);
