@@ -584,7 +584,9 @@ impl SplitFactor {
 
 #[cfg(test)]
 mod tests {
-    use crate::linalg::{dissect, Factorization, ScatterPlan, SymmetricSolver};
+    use crate::linalg::{
+        dissect, metis_dissect, Dissection, Factorization, ScatterPlan, SymmetricSolver,
+    };
 
     /// Bilinear-element pattern of an `n × n` grid of squares, the cell centres, and values
     /// with `signs[d]`·(1 + |r|) on the diagonal plus a small symmetric random coupling: SPD for
@@ -618,7 +620,6 @@ mod tests {
 
     fn check(signs: Vec<i8>, n: usize) {
         let (plan, pts, values) = system(n, &signs);
-        let nd = plan.num_dofs();
         let kind = || {
             if signs.iter().all(|&s| s > 0) {
                 Factorization::Cholesky
@@ -628,23 +629,34 @@ mod tests {
                 }
             }
         };
-        let dissection = dissect(&plan, &pts);
+        for dissection in [dissect(&plan, &pts), metis_dissect(&plan).unwrap()] {
+            check_order(&plan, &values, &kind, dissection);
+        }
+    }
+
+    fn check_order(
+        plan: &ScatterPlan,
+        values: &[f64],
+        kind: &dyn Fn() -> Factorization,
+        dissection: Dissection,
+    ) {
+        let nd = plan.num_dofs();
         let mut split =
-            SymmetricSolver::analyse_split(&plan, kind(), Some(&dissection.order), dissection.top)
+            SymmetricSolver::analyse_split(plan, kind(), Some(&dissection.order), dissection.top)
                 .unwrap();
         assert!(
             split.split_sizes().is_some(),
             "the {nd}-dof system is split"
         );
         let mut whole =
-            SymmetricSolver::analyse_ordered(&plan, kind(), Some(&dissection.order)).unwrap();
+            SymmetricSolver::analyse_ordered(plan, kind(), Some(&dissection.order)).unwrap();
         assert!(whole.split_sizes().is_none());
-        split.factor(&values).unwrap();
-        whole.factor(&values).unwrap();
+        split.factor(values).unwrap();
+        whole.factor(values).unwrap();
         let x0: Vec<f64> = (0..2 * nd).map(|i| ((i * 7) as f64).sin()).collect();
         let mut b = vec![0.0; 2 * nd];
-        plan.matvec(&values, &x0[..nd], &mut b[..nd]);
-        plan.matvec(&values, &x0[nd..], &mut b[nd..]);
+        plan.matvec(values, &x0[..nd], &mut b[..nd]);
+        plan.matvec(values, &x0[nd..], &mut b[nd..]);
         let (mut xs, mut xw) = (b.clone(), b.clone());
         split.solve_in_place(&mut xs, 2);
         whole.solve_in_place(&mut xw, 2);

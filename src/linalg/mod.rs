@@ -8,7 +8,7 @@ pub mod ordering;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
-pub use ordering::{dissect, nested_dissection, Dissection, Ordering};
+pub use ordering::{dissect, metis_dissect, nested_dissection, Dissection, Ordering};
 pub use sparse::{
     Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };

@@ -1,11 +1,16 @@
-//! Geometric nested-dissection orderings for the condensed systems (docs/design.md#performance-architecture).
+//! Nested-dissection orderings for the condensed systems (docs/design.md#performance-architecture).
 //!
-//! Every dof gets a point (the mean centroid of the cells that use it); the dof set is split
-//! recursively at the median of its longer extent, and the dofs of the first half that touch the
-//! second half form the separator, numbered after both halves. On the 2-D meshes of this project
-//! this gives less fill and fewer flops than AMD, and a balanced elimination tree.
+//! Geometric ([`dissect`]): every dof gets a point (the mean centroid of the cells that use it);
+//! the dof set is split recursively at the median of its longer extent, and the dofs of the first
+//! half that touch the second half form the separator, numbered after both halves. On the 2-D
+//! meshes of this project this gives less fill and fewer flops than AMD, and a balanced
+//! elimination tree.
+//!
+//! METIS ([`metis_dissect`]): the multilevel nested dissection of the plan's graph by METIS
+//! (vendored and compiled by the `metis-sys` crate, no system library), which needs no
+//! coordinates.
 
-use super::ScatterPlan;
+use super::{LinalgError, ScatterPlan};
 
 /// Fill-reducing ordering of a sparse factorisation (case-file key `solver.ordering`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -16,6 +21,8 @@ pub enum Ordering {
     NestedDissection,
     /// faer's approximate minimum degree.
     Amd,
+    /// METIS multilevel nested dissection of the plan's graph ([`metis_dissect`]).
+    Metis,
 }
 
 /// Parts with at most this many dofs are not split further (60 × 240 Stokes system: 15.5 M
@@ -181,6 +188,86 @@ enum Task {
     Emit(Vec<usize>),
 }
 
+/// METIS keeps its random-number state in C globals: one call at a time.
+static METIS_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Elimination order by METIS nested dissection of the plan's graph (dofs adjacent when they
+/// share a cell), with the sizes of its top-level split.
+///
+/// `METIS_NodeNDP` with two parts is METIS' nested dissection (`METIS_NodeND`: graph compression
+/// of dofs with equal adjacency, multilevel vertex bisection, minimum degree below 200 vertices)
+/// that also reports the top separator: the order lists the first part, the second part, then
+/// the separator, as [`dissect`]'s does, so the two-domain factorisation can use it. It is
+/// deterministic (METIS seeds its generator on every call) and independent of the thread count.
+///
+/// # Errors
+/// A graph too large for METIS' 32-bit indices, or a METIS failure.
+pub fn metis_dissect(plan: &ScatterPlan) -> Result<Dissection, LinalgError> {
+    use metis_sys as m;
+    let n = plan.num_dofs();
+    let (col_ptr, row_idx) = plan.pattern();
+    let too_large = || LinalgError::Factorization(format!("{n} unknowns are too many for METIS"));
+    let idx = |v: usize| m::idx_t::try_from(v).map_err(|_| too_large());
+    // the pattern without its diagonal, as METIS' CSR adjacency
+    let mut xadj = Vec::with_capacity(n + 1);
+    let mut adjncy = Vec::with_capacity(row_idx.len().saturating_sub(n));
+    xadj.push(0);
+    for d in 0..n {
+        for &r in &row_idx[col_ptr[d]..col_ptr[d + 1]] {
+            if r != d {
+                adjncy.push(idx(r)?);
+            }
+        }
+        xadj.push(idx(adjncy.len())?);
+    }
+    if adjncy.is_empty() {
+        // nothing to order (also keeps METIS away from empty graphs)
+        return Ok(Dissection {
+            order: (0..n).collect(),
+            top: None,
+        });
+    }
+    let nvtxs = idx(n)?;
+    let mut options = [0 as m::idx_t; m::METIS_NOPTIONS as usize];
+    let mut perm = vec![0 as m::idx_t; n];
+    let mut iperm = vec![0 as m::idx_t; n];
+    let mut sizes = [0 as m::idx_t; 3];
+    let status = {
+        let _guard = METIS_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        // SAFETY: `options` has METIS_NOPTIONS entries; `xadj` (n + 1), `adjncy` (xadj[n]),
+        // `perm` and `iperm` (n each) and `sizes` (2·2 − 1 = 3) are the sizes METIS_NodeNDP
+        // reads and writes; a null `vwgt` means unit vertex weights; METIS keeps no pointer
+        // after returning.
+        unsafe {
+            m::METIS_SetDefaultOptions(options.as_mut_ptr());
+            options[m::moptions_et_METIS_OPTION_NUMBERING as usize] = 0;
+            // as METIS_NodeND does when compression merges dofs (every condensed system here
+            // has several dofs per facet): two separators tried per bisection, the smaller kept
+            options[m::moptions_et_METIS_OPTION_NSEPS as usize] = 2;
+            m::METIS_NodeNDP(
+                nvtxs,
+                xadj.as_mut_ptr(),
+                adjncy.as_mut_ptr(),
+                std::ptr::null_mut(),
+                2,
+                options.as_mut_ptr(),
+                perm.as_mut_ptr(),
+                iperm.as_mut_ptr(),
+                sizes.as_mut_ptr(),
+            )
+        }
+    };
+    if status != m::rstatus_et_METIS_OK {
+        return Err(LinalgError::Factorization(format!(
+            "METIS nested dissection failed (status {status})"
+        )));
+    }
+    let order: Vec<usize> = perm.iter().map(|&p| p as usize).collect();
+    let [n1, n2, ns] = sizes.map(|s| s as usize);
+    let top = (n1 + n2 + ns == n).then_some([n1, n2, ns]);
+    Ok(Dissection { order, top })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -209,5 +296,45 @@ mod tests {
         assert!(nd < amd, "exact nnz(L): nested dissection {nd}, AMD {amd}");
         // and the solver accepts the order
         SymmetricSolver::analyse_ordered(&plan, Factorization::Cholesky, Some(&order)).unwrap();
+    }
+
+    #[test]
+    fn metis_order_is_a_permutation_whose_top_split_separates() {
+        let (plan, _) = crate::linalg::bilinear_grid(60);
+        let n = plan.num_dofs();
+        let dissection = metis_dissect(&plan).unwrap();
+        let mut position = vec![usize::MAX; n];
+        for (new, &old) in dissection.order.iter().enumerate() {
+            assert_eq!(position[old], usize::MAX, "dof {old} twice");
+            position[old] = new;
+        }
+        let [n1, n2, ns] = dissection.top.expect("a top-level split");
+        assert_eq!(n1 + n2 + ns, n);
+        assert!(
+            n1 > n / 4 && n2 > n / 4 && ns > 0 && ns < n / 10,
+            "{n1} {n2} {ns}"
+        );
+        // no edge between the two halves
+        let part = |d: usize| match position[d] {
+            p if p < n1 => 0,
+            p if p < n1 + n2 => 1,
+            _ => 2,
+        };
+        let (col_ptr, row_idx) = plan.pattern();
+        for d in 0..n {
+            for &r in &row_idx[col_ptr[d]..col_ptr[d + 1]] {
+                assert!(
+                    part(d) == 2 || part(r) == 2 || part(d) == part(r),
+                    "dofs {d} and {r} couple the two halves"
+                );
+            }
+        }
+        // the same order again (METIS reseeds on every call)
+        assert_eq!(metis_dissect(&plan).unwrap().order, dissection.order);
+        // and the solver splits at it
+        let solver =
+            SymmetricSolver::analyse_with(&plan, Factorization::Cholesky, Ordering::Metis, &[])
+                .unwrap();
+        assert_eq!(solver.split_sizes(), Some([n1, n2, ns]));
     }
 }

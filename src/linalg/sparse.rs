@@ -499,7 +499,9 @@ impl SymmetricSolver {
     }
 
     /// Symbolic analysis with the given fill-reducing `ordering`; `cell_points[c]` (one point per
-    /// cell of the plan, e.g. its centroid) locates the dofs for nested dissection.
+    /// cell of the plan, e.g. its centroid) locates the dofs for geometric nested dissection
+    /// (the other orderings do not read it). Both nested dissections split the matrix at their
+    /// top separator.
     pub fn analyse_with(
         plan: &ScatterPlan,
         kind: Factorization,
@@ -510,6 +512,10 @@ impl SymmetricSolver {
             super::Ordering::Amd => Self::analyse_ordered(plan, kind, None),
             super::Ordering::NestedDissection => {
                 let dissection = super::dissect(plan, cell_points);
+                Self::analyse_split(plan, kind, Some(&dissection.order), dissection.top)
+            }
+            super::Ordering::Metis => {
+                let dissection = super::ordering::metis_dissect(plan)?;
                 Self::analyse_split(plan, kind, Some(&dissection.order), dissection.top)
             }
         }
