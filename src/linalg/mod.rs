@@ -10,7 +10,8 @@ pub mod sparse;
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
 pub use ordering::{dissect, metis_dissect, nested_dissection, Dissection, Ordering};
 pub use sparse::{
-    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
+    exact_factor_nnz, Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo,
+    SymmetricSolver,
 };
 
 /// Errors of the linear-algebra layer.

@@ -244,6 +244,7 @@ pub fn metis_dissect(plan: &ScatterPlan) -> Result<Dissection, LinalgError> {
             // as METIS_NodeND does when compression merges dofs (every condensed system here
             // has several dofs per facet): two separators tried per bisection, the smaller kept
             options[m::moptions_et_METIS_OPTION_NSEPS as usize] = 2;
+
             m::METIS_NodeNDP(
                 nvtxs,
                 xadj.as_mut_ptr(),
@@ -265,7 +266,88 @@ pub fn metis_dissect(plan: &ScatterPlan) -> Result<Dissection, LinalgError> {
     let order: Vec<usize> = perm.iter().map(|&p| p as usize).collect();
     let [n1, n2, ns] = sizes.map(|s| s as usize);
     let top = (n1 + n2 + ns == n).then_some([n1, n2, ns]);
-    Ok(Dissection { order, top })
+    let blocks = match top {
+        Some(_) => vec![0, n1, n1 + n2, n],
+        None => vec![0, n],
+    };
+    Ok(Dissection {
+        order: postorder_blocks(plan, order, &blocks),
+        top,
+    })
+}
+
+/// The order with each block `blocks[b]..blocks[b + 1]` of positions renumbered in a postorder
+/// of its part of the elimination tree (children before parents, smaller first).
+///
+/// METIS orders its small leaf parts by multiple minimum degree, which interleaves independent
+/// branches of the elimination tree; faer detects supernodes only among consecutive columns, so
+/// such an order factors in many small supernodes. A topological reordering of the elimination
+/// tree has the same factor structure (and flops), and one within the blocks keeps the top-level
+/// split. (Measured: the METIS order factors 1.5–2× faster postordered, e.g. 30 × 120
+/// Rayleigh–Taylor Stokes system 0.054 s instead of 0.096 s; docs/design.md#fill-reducing-ordering.)
+fn postorder_blocks(plan: &ScatterPlan, order: Vec<usize>, blocks: &[usize]) -> Vec<usize> {
+    const NONE: usize = usize::MAX;
+    let n = order.len();
+    let (col_ptr, row_idx) = plan.pattern();
+    let mut position = vec![0usize; n];
+    for (new, &old) in order.iter().enumerate() {
+        position[old] = new;
+    }
+    // elimination tree of the ordered matrix (Liu's algorithm with path compression)
+    let mut parent = vec![NONE; n];
+    let mut ancestor = vec![NONE; n];
+    for (j, &old) in order.iter().enumerate() {
+        for &r in &row_idx[col_ptr[old]..col_ptr[old + 1]] {
+            let mut i = position[r];
+            if i >= j {
+                continue;
+            }
+            while ancestor[i] != NONE && ancestor[i] != j {
+                let next = ancestor[i];
+                ancestor[i] = j;
+                i = next;
+            }
+            if ancestor[i] == NONE {
+                ancestor[i] = j;
+                parent[i] = j;
+            }
+        }
+    }
+    // children lists (ascending) of the tree restricted to each block
+    let mut block_end = vec![0usize; n];
+    for b in blocks.windows(2) {
+        block_end[b[0]..b[1]].fill(b[1]);
+    }
+    let mut first_child = vec![NONE; n];
+    let mut next_sibling = vec![NONE; n];
+    for j in (0..n).rev() {
+        let p = parent[j];
+        if p != NONE && p < block_end[j] {
+            next_sibling[j] = first_child[p];
+            first_child[p] = j;
+        }
+    }
+    let mut result = Vec::with_capacity(n);
+    let mut stack: Vec<usize> = Vec::new();
+    for j in 0..n {
+        if parent[j] != NONE && parent[j] < block_end[j] {
+            continue; // not a root of its block
+        }
+        // iterative depth-first postorder from root j
+        stack.push(j);
+        while let Some(&top) = stack.last() {
+            let c = first_child[top];
+            if c != NONE {
+                first_child[top] = next_sibling[c];
+                stack.push(c);
+            } else {
+                stack.pop();
+                result.push(order[top]);
+            }
+        }
+    }
+    debug_assert_eq!(result.len(), n);
+    result
 }
 
 #[cfg(test)]

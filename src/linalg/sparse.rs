@@ -447,6 +447,15 @@ fn inverse_permutation(order: &[usize], n: usize) -> Result<Vec<usize>, LinalgEr
     Ok(inverse)
 }
 
+/// Exact number of entries of the Cholesky factor `L` (diagonal included, no supernode padding)
+/// of the plan's pattern in the elimination order `order` (`order[new] = old`; `None`: AMD).
+///
+/// # Errors
+/// An order that is not a permutation of the plan's dofs.
+pub fn exact_factor_nnz(plan: &ScatterPlan, order: Option<&[usize]>) -> Result<usize, LinalgError> {
+    Ok(symbolic_cholesky(plan, order, SupernodalThreshold::FORCE_SIMPLICIAL)?.len_val())
+}
+
 /// Symbolic Cholesky structure of the plan's pattern for the elimination order `order`
 /// (`order[new] = old`; `None`: AMD) with the given supernodal/simplicial choice.
 pub(crate) fn symbolic_cholesky(

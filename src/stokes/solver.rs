@@ -251,6 +251,12 @@ impl StokesSolver {
     pub fn nonzeros(&self) -> [usize; 2] {
         [self.plan.nnz(), self.linear.factor_nnz()]
     }
+
+    /// `[n₁, n₂, n_S]` when the condensed matrix is factored as two halves and a separator
+    /// (docs/method.md#two-domain-factorisation), `None` when it is factored whole.
+    pub fn split_sizes(&self) -> Option<[usize; 3]> {
+        self.linear.split_sizes()
+    }
     /// Re-evaluates the prescribed velocity `g` on `Velocity` sides (time-dependent data).
     pub fn set_boundary_velocity(&mut self, g: &dyn Fn([f64; 2]) -> [f64; 2]) {
         self.boundary.set_velocity(&self.spaces, g);
