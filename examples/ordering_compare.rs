@@ -8,6 +8,8 @@
 //! cargo run --release --example ordering_compare -- [--reps N] [--orderings LIST] MESH...
 //! ```
 //!
+//! `--systems projection,stokes` (the default) chooses the systems.
+//!
 //! `MESH` is `rt:NX` (the Rayleigh–Taylor mesh: NX × 4NX crossed rectangles on [0, 1] × [0, 4],
 //! periodic in x, no-slip top and bottom) or a Gmsh MSH 4.1 file of triangles (not periodic,
 //! no-slip all round). `LIST` is a comma-separated list of `nested-dissection`, `metis`, `amd`
@@ -265,6 +267,7 @@ fn stokes(mesh: &Mesh, periodic: bool, orderings: &[Ordering], reps: usize) -> V
 fn main() {
     let mut reps = 7;
     let mut orderings = vec![Ordering::NestedDissection, Ordering::Metis, Ordering::Amd];
+    let mut systems = vec!["projection".to_string(), "stokes".to_string()];
     let mut meshes = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -281,6 +284,14 @@ fn main() {
                         "amd" => Ordering::Amd,
                         other => panic!("unknown ordering {other}"),
                     })
+                    .collect()
+            }
+            "--systems" => {
+                systems = args
+                    .next()
+                    .expect("--systems LIST")
+                    .split(',')
+                    .map(String::from)
                     .collect()
             }
             _ => meshes.push(a),
@@ -310,14 +321,15 @@ fn main() {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| spec.clone());
         eprintln!("{spec}: {} cells", mesh.num_cells());
-        for (o, row) in orderings.iter().zip(projection(&mesh, &orderings, reps)) {
-            report(&label, "projection", *o, &row);
-        }
-        for (o, row) in orderings
-            .iter()
-            .zip(stokes(&mesh, periodic, &orderings, reps))
-        {
-            report(&label, "stokes", *o, &row);
+        for system in &systems {
+            let rows = match system.as_str() {
+                "projection" => projection(&mesh, &orderings, reps),
+                "stokes" => stokes(&mesh, periodic, &orderings, reps),
+                other => panic!("unknown system {other}"),
+            };
+            for (o, row) in orderings.iter().zip(rows) {
+                report(&label, system, *o, &row);
+            }
         }
     }
 }

@@ -589,7 +589,9 @@ pub struct SolverConfig {
     #[serde(default = "default_max_age")]
     pub max_age: usize,
     /// Fill-reducing ordering of every global system: `"nested-dissection"` (geometric, the
-    /// default: 17.0 M factor entries for the 60 × 240 Stokes system) or `"amd"` (20.6 M).
+    /// default: 15.8 M factor entries for the 60 × 240 Stokes system), `"metis"` (METIS nested
+    /// dissection, 19.3 M there, but the least fill on graded unstructured meshes) or `"amd"`
+    /// (20.6 M); measurements in docs/design.md#fill-reducing-ordering.
     /// (Not written when it is the default, so that case hashes, and with them `--resume`, of
     /// runs made before this key existed still match.)
     #[serde(default, skip_serializing_if = "is_default_ordering")]
