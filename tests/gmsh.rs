@@ -804,7 +804,7 @@ fn round_trip_of_a_structured_mesh() {
         let lines: Vec<u64> = mesh
             .facets
             .iter()
-            .filter(|f| f.boundary == Some(*side))
+            .filter(|f| f.tag == Some(side.index() as u32))
             .flat_map(|f| f.vertices.map(|v| v as u64 + 1))
             .collect();
         let n = lines.len() as u64 / 2;
@@ -839,7 +839,7 @@ fn round_trip_of_a_structured_mesh() {
             .facets
             .iter()
             .filter_map(|f| {
-                let s = sides.iter().position(|s| Some(*s) == f.boundary)?;
+                let s = sides.iter().position(|s| Some(s.index() as u32) == f.tag)?;
                 Some((s as i32 + 1, f.vertices))
             })
             .collect();

@@ -25,7 +25,7 @@ fn random_particles(
     dim: usize,
     f: impl Fn([f64; 2], &mut [f64]),
 ) -> (Particles, pmflow::particles::PropertyId) {
-    let tracker = Tracker::new(mesh, [ParticleBoundary::Closed; 4]);
+    let tracker = Tracker::new(mesh, &[ParticleBoundary::Closed; 4]);
     let mut rng = Rng::new(10);
     let mut p = Particles::new(mesh.num_cells());
     let id = p.add_property(dim);

@@ -325,7 +325,8 @@ fn free_slip_strong_and_penalty() {
             for &n in &sizes {
                 let mesh = unit_square(n, Diagonal::Crossed);
                 let bcs = BoundaryConditions {
-                    sides: [condition; 4],
+                    default: Some(condition),
+                    by_name: Vec::new(),
                     ..BoundaryConditions::no_slip()
                 };
                 let mut solver = StokesSolver::new(&mesh, StokesParameters::new(k), &bcs).unwrap();

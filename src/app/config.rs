@@ -1,9 +1,11 @@
 //! Case files (TOML): typed configuration with `deny_unknown_fields` everywhere, `--set`
 //! overrides by dotted path, and validation that names the offending key (docs/design.md#case-file-keys, design.md#errors-and-exit-codes).
 
-use crate::mesh::Diagonal;
+use crate::mesh::{rectangle, Diagonal, Mesh};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// A configuration error; always names the file or option and, where known, the key.
 #[derive(Debug, thiserror::Error)]
@@ -129,9 +131,8 @@ impl CaseConfig {
             .ok()
             .and_then(|l| 1usize.checked_shl(l))?;
         let mut c = self.clone();
-        for (dst, src) in c.mesh.cells.iter_mut().zip(self.mesh.cells) {
-            *dst = src.checked_mul(s)?;
-        }
+        let cells = self.mesh.cells?;
+        c.mesh.cells = Some([cells[0].checked_mul(s)?, cells[1].checked_mul(s)?]);
         for (dst, src) in c.particles.lattice.iter_mut().zip(self.particles.lattice) {
             *dst = src.checked_mul(s)?;
         }
@@ -139,24 +140,58 @@ impl CaseConfig {
     }
 }
 
-/// `[mesh]`.
+/// `[mesh]`: a structured rectangle (`domain`, `cells`, `diagonal`, `periodic`) or a Gmsh
+/// file (`file`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshConfig {
-    /// `[[x0, y0], [x1, y1]]`.
-    pub domain: [[f64; 2]; 2],
-    /// Rectangles per direction `[nx, ny]`.
-    pub cells: [usize; 2],
-    /// Diagonal pattern.
-    #[serde(default = "default_diagonal")]
-    pub diagonal: Diagonal,
-    /// Periodic directions, any of `"x"`, `"y"`.
+    /// `[[x0, y0], [x1, y1]]` (structured meshes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub domain: Option<[[f64; 2]; 2]>,
+    /// Rectangles per direction `[nx, ny]` (structured meshes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cells: Option<[usize; 2]>,
+    /// Diagonal pattern (structured meshes; default `right`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagonal: Option<Diagonal>,
+    /// Periodic directions, any of `"x"`, `"y"` (structured meshes; a Gmsh mesh takes its
+    /// periodic pairs from its `$Periodic` section).
     #[serde(default)]
     pub periodic: Vec<Axis>,
+    /// A Gmsh MSH 4.1 file (ASCII or binary), relative to the case file; exclusive with
+    /// `domain`, `cells`, `diagonal` and `periodic`. [`load_case`] replaces it by the absolute
+    /// path.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// The mesh read from `file` by [`load_case`].
+    #[serde(skip)]
+    pub loaded: Option<Arc<Mesh>>,
 }
 
-fn default_diagonal() -> Diagonal {
-    Diagonal::Right
+/// The parameters of a structured rectangle mesh.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StructuredMesh {
+    /// `[[x0, y0], [x1, y1]]`.
+    pub domain: [[f64; 2]; 2],
+    /// Rectangles per direction.
+    pub cells: [usize; 2],
+    /// Diagonal pattern.
+    pub diagonal: Diagonal,
+    /// Periodic flags `[x, y]`.
+    pub periodic: [bool; 2],
+}
+
+impl StructuredMesh {
+    /// Builds the mesh.
+    pub fn build(&self) -> Result<Mesh, crate::mesh::MeshError> {
+        rectangle(self.domain, self.cells, self.diagonal, self.periodic)
+    }
+    /// Number of triangles; `None` when the product overflows.
+    pub fn num_triangles(&self) -> Option<usize> {
+        self.cells[0]
+            .checked_mul(self.cells[1])?
+            .checked_mul(self.diagonal.triangles_per_rectangle())
+    }
 }
 
 /// A coordinate direction.
@@ -175,20 +210,46 @@ pub const MAX_RECTANGLES: usize = 50_000_000;
 pub const MAX_PARTICLES: usize = u32::MAX as usize;
 
 impl MeshConfig {
-    /// Number of triangles, `cells[0] · cells[1] · triangles per rectangle`; `None` when the
-    /// product overflows.
-    pub fn num_triangles(&self) -> Option<usize> {
-        self.cells[0]
-            .checked_mul(self.cells[1])?
-            .checked_mul(self.diagonal.triangles_per_rectangle())
+    /// The structured mesh, when `domain` and `cells` are given (and no `file`).
+    pub fn structured(&self) -> Option<StructuredMesh> {
+        if self.file.is_some() {
+            return None;
+        }
+        Some(StructuredMesh {
+            domain: self.domain?,
+            cells: self.cells?,
+            diagonal: self.diagonal.unwrap_or(Diagonal::Right),
+            periodic: self.periodic_flags(),
+        })
     }
 
-    /// Periodic flags `[x, y]`.
+    /// Number of triangles (structured: `cells[0] · cells[1] · triangles per rectangle`; a
+    /// file: its cell count once loaded); `None` when unknown or the product overflows.
+    pub fn num_triangles(&self) -> Option<usize> {
+        match (&self.loaded, self.structured()) {
+            (Some(m), _) => Some(m.num_cells()),
+            (None, Some(s)) => s.num_triangles(),
+            (None, None) => None,
+        }
+    }
+
+    /// Periodic flags `[x, y]` of a structured mesh.
     pub fn periodic_flags(&self) -> [bool; 2] {
         [
             self.periodic.contains(&Axis::X),
             self.periodic.contains(&Axis::Y),
         ]
+    }
+
+    /// The mesh: the one read from `file`, or the structured one built now.
+    pub fn build(&self) -> Result<Arc<Mesh>, String> {
+        if let Some(m) = &self.loaded {
+            return Ok(m.clone());
+        }
+        match self.structured() {
+            Some(s) => s.build().map(Arc::new).map_err(|e| format!("mesh: {e}")),
+            None => Err("mesh: no mesh (give mesh.file, or mesh.domain and mesh.cells)".into()),
+        }
     }
 }
 
@@ -515,51 +576,25 @@ impl Default for StokesConfig {
     }
 }
 
-/// Wall condition of a non-periodic side (particles reflect at every wall).
+/// Wall condition of a boundary (particles reflect at every wall).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Wall {
     /// `ū = 0`.
     NoSlip,
-    /// `ū·n = 0` strongly (axis-aligned walls).
+    /// `ū·n = 0` strongly (walls of any orientation).
     FreeSlip,
     /// Penalty free slip `(P_fs/h)(ū·n)(w̄·n)` (reference lock exchange).
     FreeSlipPenalty,
 }
 
-/// `[boundaries]`: conditions of the four sides; periodic sides (from `mesh.periodic`) ignore
-/// theirs.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BoundariesConfig {
-    /// x = x0.
-    #[serde(default = "default_wall")]
-    pub left: Wall,
-    /// x = x1.
-    #[serde(default = "default_wall")]
-    pub right: Wall,
-    /// y = y0.
-    #[serde(default = "default_wall")]
-    pub bottom: Wall,
-    /// y = y1.
-    #[serde(default = "default_wall")]
-    pub top: Wall,
-}
-
-fn default_wall() -> Wall {
-    Wall::NoSlip
-}
-
-impl Default for BoundariesConfig {
-    fn default() -> Self {
-        BoundariesConfig {
-            left: Wall::NoSlip,
-            right: Wall::NoSlip,
-            bottom: Wall::NoSlip,
-            top: Wall::NoSlip,
-        }
-    }
-}
+/// `[boundaries]`: the wall condition of each facet tag, by name (`left`, `right`, `bottom`,
+/// `top` for a structured mesh, the physical curve names of a Gmsh mesh). The non-periodic
+/// sides of a structured mesh default to `no_slip`; every non-periodic boundary tag of a Gmsh
+/// mesh needs a condition.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct BoundariesConfig(pub BTreeMap<String, Wall>);
 
 /// `[solver]`: ordering of the global sparse systems and reuse of their factorisations across
 /// time steps.
@@ -669,21 +704,221 @@ pub fn load_case(path: &Path, overrides: &[String]) -> Result<LoadedCase, Config
         path: path.to_path_buf(),
         reason: e.to_string(),
     })?;
-    let config = parse_case(path, &text, overrides)?;
+    let mut config = parse_case(path, &text, overrides)?;
     validate(path, &config)?;
+    load_mesh_file(path, &mut config)?;
+    check_boundaries(path, &config)?;
     Ok(LoadedCase {
         config,
         path: path.to_path_buf(),
     })
 }
 
-/// Parses case text (with overrides) without validating values.
+/// Parses case text (with overrides) without validating values; the default diagonal of a
+/// structured mesh is made explicit.
 pub fn parse_case(
     path: &Path,
     text: &str,
     overrides: &[String],
 ) -> Result<CaseConfig, ConfigError> {
-    parse_with_overrides(path, text, overrides)
+    let mut c: CaseConfig = parse_with_overrides(path, text, overrides)?;
+    if c.mesh.file.is_none() && c.mesh.diagonal.is_none() {
+        c.mesh.diagonal = Some(Diagonal::Right);
+    }
+    Ok(c)
+}
+
+/// Reads `mesh.file` (relative to the case file `path`), replaces it by its absolute path and
+/// keeps the mesh in `mesh.loaded`.
+fn load_mesh_file(path: &Path, c: &mut CaseConfig) -> Result<(), ConfigError> {
+    let Some(file) = c.mesh.file.clone() else {
+        return Ok(());
+    };
+    let invalid = |message: String| ConfigError::Invalid {
+        path: path.to_path_buf(),
+        key: "mesh.file".into(),
+        message,
+    };
+    let base = path.parent().unwrap_or(Path::new("."));
+    let joined = base.join(&file);
+    let absolute = joined
+        .canonicalize()
+        .map_err(|e| invalid(format!("cannot read {}: {e}", joined.display())))?;
+    if !absolute.is_file() {
+        return Err(invalid(format!("{} is not a file", absolute.display())));
+    }
+    let gmsh =
+        crate::mesh::gmsh::read_msh(&absolute).map_err(|e| invalid(one_line(&e.to_string())))?;
+    let mesh = gmsh.to_mesh().map_err(|e| {
+        invalid(format!(
+            "{}: {}",
+            absolute.display(),
+            one_line(&e.to_string())
+        ))
+    })?;
+    c.mesh.file = Some(absolute.display().to_string());
+    c.mesh.loaded = Some(Arc::new(mesh));
+    Ok(())
+}
+
+/// Checks `[boundaries]` against the mesh's facet tags: every name must be a boundary tag
+/// that is not periodic, and (for a Gmsh mesh) every non-periodic boundary tag needs a
+/// condition and no boundary facet may be untagged (model `two_phase`).
+fn check_boundaries(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
+    let invalid = |key: String, message: String| ConfigError::Invalid {
+        path: path.to_path_buf(),
+        key,
+        message,
+    };
+    let names = &c.boundaries.0;
+    if c.model != Model::TwoPhase {
+        if let Some(name) = names.keys().next() {
+            return Err(invalid(
+                format!("boundaries.{name}"),
+                "only model = \"two_phase\" has wall conditions".into(),
+            ));
+        }
+        return Ok(());
+    }
+    match (&c.mesh.loaded, c.mesh.structured()) {
+        (Some(mesh), _) => {
+            let summary = boundary_tags(mesh);
+            for name in names.keys() {
+                match summary.iter().find(|t| t.name == *name) {
+                    None => {
+                        return Err(invalid(
+                            format!("boundaries.{name}"),
+                            format!(
+                                "is not a boundary tag of the mesh (its boundary tags: {})",
+                                tag_list(&summary)
+                            ),
+                        ))
+                    }
+                    Some(t) if t.exterior == 0 => {
+                        return Err(invalid(
+                            format!("boundaries.{name}"),
+                            "is periodic in the mesh; periodic boundaries take no condition".into(),
+                        ))
+                    }
+                    Some(_) => {}
+                }
+            }
+            let missing: Vec<String> = summary
+                .iter()
+                .filter(|t| t.exterior > 0 && !names.contains_key(&t.name))
+                .map(|t| format!("`{}`", t.name))
+                .collect();
+            if !missing.is_empty() {
+                return Err(invalid(
+                    "boundaries".into(),
+                    format!(
+                        "no condition for the boundary tag(s) {} (e.g. {} = \"no_slip\")",
+                        missing.join(", "),
+                        toml_key(
+                            &summary
+                                .iter()
+                                .find(|t| t.exterior > 0 && !names.contains_key(&t.name))
+                                .expect("nonempty")
+                                .name
+                        )
+                    ),
+                ));
+            }
+            let untagged = (0..mesh.facets.len())
+                .filter(|&f| mesh.is_exterior(f) && mesh.facets[f].tag.is_none())
+                .count();
+            if untagged > 0 {
+                return Err(invalid(
+                    "mesh.file".into(),
+                    format!(
+                        "{untagged} boundary facets belong to no physical curve; put every \
+                         non-periodic boundary curve in a named Physical Curve"
+                    ),
+                ));
+            }
+        }
+        (None, Some(st)) => {
+            for name in names.keys() {
+                let Some(side) = crate::mesh::Side::ALL.iter().find(|s| s.name() == name) else {
+                    return Err(invalid(
+                        format!("boundaries.{name}"),
+                        "is not a side of the structured mesh (left, right, bottom, top)".into(),
+                    ));
+                };
+                if st.periodic[side.axis()] {
+                    return Err(invalid(
+                        format!("boundaries.{name}"),
+                        format!(
+                            "the mesh is periodic in {}; periodic sides take no condition",
+                            ["x", "y"][side.axis()]
+                        ),
+                    ));
+                }
+            }
+        }
+        (None, None) => {}
+    }
+    Ok(())
+}
+
+/// A boundary tag of a mesh with its counts of exterior and periodic facets.
+struct BoundaryTag {
+    name: String,
+    exterior: usize,
+}
+
+fn boundary_tags(mesh: &Mesh) -> Vec<BoundaryTag> {
+    let mut tags: Vec<BoundaryTag> = Vec::new();
+    for (f, facet) in mesh.facets.iter().enumerate() {
+        let Some(t) = facet.tag else { continue };
+        if facet.cells[1] != u32::MAX {
+            continue;
+        }
+        let name = &mesh.facet_tags[t as usize].name;
+        let i = match tags.iter().position(|b| b.name == *name) {
+            Some(i) => i,
+            None => {
+                tags.push(BoundaryTag {
+                    name: name.clone(),
+                    exterior: 0,
+                });
+                tags.len() - 1
+            }
+        };
+        if mesh.is_exterior(f) {
+            tags[i].exterior += 1;
+        }
+    }
+    tags
+}
+
+fn tag_list(tags: &[BoundaryTag]) -> String {
+    if tags.is_empty() {
+        return "none".into();
+    }
+    tags.iter()
+        .map(|t| {
+            if t.exterior == 0 {
+                format!("`{}` (periodic)", t.name)
+            } else {
+                format!("`{}`", t.name)
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// `name` as a TOML key (quoted unless bare).
+fn toml_key(name: &str) -> String {
+    if !name.is_empty()
+        && name
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-')
+    {
+        name.to_string()
+    } else {
+        format!("{name:?}")
+    }
 }
 
 /// Parses TOML text into any configuration type with `--set` overrides: schema errors of the
@@ -818,34 +1053,59 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
     if let Err(message) = check_name(&c.name) {
         return bad("name", message);
     }
-    let [[x0, y0], [x1, y1]] = c.mesh.domain;
-    if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
-        return bad(
-            "mesh.domain",
-            format!(
-                "must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {:?}",
-                c.mesh.domain
-            ),
-        );
-    }
-    if c.mesh.cells[0] == 0 || c.mesh.cells[1] == 0 {
-        return bad(
-            "mesh.cells",
-            format!(
-                "needs at least one cell per direction, got {:?}",
-                c.mesh.cells
-            ),
-        );
-    }
-    let rectangles = c.mesh.cells[0].checked_mul(c.mesh.cells[1]);
-    if c.mesh.num_triangles().is_none() || !rectangles.is_some_and(|r| r <= MAX_RECTANGLES) {
-        return bad(
-            "mesh.cells",
-            format!(
-                "{:?} is too large (at most {MAX_RECTANGLES} rectangles)",
-                c.mesh.cells
-            ),
-        );
+    let m = &c.mesh;
+    if m.file.is_some() {
+        for (key, given) in [
+            ("mesh.domain", m.domain.is_some()),
+            ("mesh.cells", m.cells.is_some()),
+            ("mesh.diagonal", m.diagonal.is_some()),
+            ("mesh.periodic", !m.periodic.is_empty()),
+        ] {
+            if given {
+                return bad(
+                    key,
+                    "cannot be combined with mesh.file (a Gmsh mesh has its own geometry, and \
+                     its periodic pairs come from its $Periodic section)"
+                        .into(),
+                );
+            }
+        }
+        if m.file.as_deref().is_some_and(|f| f.trim().is_empty()) {
+            return bad("mesh.file", "is empty".into());
+        }
+    } else {
+        let Some(domain) = m.domain else {
+            return bad(
+                "mesh.domain",
+                "is required (or give mesh.file = \"a Gmsh .msh file\")".into(),
+            );
+        };
+        let Some(cells) = m.cells else {
+            return bad(
+                "mesh.cells",
+                "is required (or give mesh.file = \"a Gmsh .msh file\")".into(),
+            );
+        };
+        let [[x0, y0], [x1, y1]] = domain;
+        if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
+            return bad(
+                "mesh.domain",
+                format!("must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {domain:?}"),
+            );
+        }
+        if cells[0] == 0 || cells[1] == 0 {
+            return bad(
+                "mesh.cells",
+                format!("needs at least one cell per direction, got {cells:?}"),
+            );
+        }
+        let rectangles = cells[0].checked_mul(cells[1]);
+        if m.num_triangles().is_none() || !rectangles.is_some_and(|r| r <= MAX_RECTANGLES) {
+            return bad(
+                "mesh.cells",
+                format!("{cells:?} is too large (at most {MAX_RECTANGLES} rectangles)"),
+            );
+        }
     }
     if !(1..=3).contains(&c.discretisation.k) {
         return bad(
@@ -1023,12 +1283,18 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
                 format!("must be a non-empty list of 1, 2, 3, got {:?}", conv.k),
             );
         }
+        if c.mesh.file.is_some() {
+            return bad(
+                "convergence",
+                "refines a structured mesh (mesh.domain and mesh.cells), not mesh.file".into(),
+            );
+        }
         // the finest level multiplies mesh.cells and particles.lattice by 2^(levels − 1)
         let finest = c.refined_sizes(conv.levels - 1);
         let fits = finest.as_ref().is_some_and(|f| {
-            f.mesh.cells[0]
-                .checked_mul(f.mesh.cells[1])
-                .is_some_and(|r| r <= MAX_RECTANGLES)
+            f.mesh
+                .cells
+                .is_some_and(|[nx, ny]| nx.checked_mul(ny).is_some_and(|r| r <= MAX_RECTANGLES))
                 && f.mesh.num_triangles().is_some()
         });
         if !fits {
@@ -1036,7 +1302,8 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
                 "convergence.levels",
                 format!(
                     "{} levels refine mesh.cells = {:?} beyond {MAX_RECTANGLES} rectangles",
-                    conv.levels, c.mesh.cells
+                    conv.levels,
+                    c.mesh.cells.unwrap_or_default()
                 ),
             );
         }
@@ -1055,10 +1322,12 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
         }
     }
     // a domain whose cells the coordinates cannot resolve (or whose size overflows)
-    for (axis, (lo, hi, n)) in [
-        ("x", (x0, x1, c.mesh.cells[0])),
-        ("y", (y0, y1, c.mesh.cells[1])),
-    ] {
+    let (domain, cells) = match c.mesh.structured() {
+        Some(st) => (st.domain, st.cells),
+        None => ([[0.0, 0.0], [1.0, 1.0]], [1, 1]),
+    };
+    let [[x0, y0], [x1, y1]] = domain;
+    for (axis, (lo, hi, n)) in [("x", (x0, x1, cells[0])), ("y", (y0, y1, cells[1]))] {
         let h = (hi - lo) / n as f64;
         if !(h.is_normal() && h > 1e-12 * lo.abs().max(hi.abs())) {
             return bad(
@@ -1174,8 +1443,8 @@ velocity = [1.0, 1.0]
             &["mesh.cells=[16,16]".into(), "mesh.diagonal=crossed".into()],
         )
         .unwrap();
-        assert_eq!(c.mesh.cells, [16, 16]);
-        assert_eq!(c.mesh.diagonal, Diagonal::Crossed);
+        assert_eq!(c.mesh.cells, Some([16, 16]));
+        assert_eq!(c.mesh.diagonal, Some(Diagonal::Crossed));
         validate(p, &c).unwrap();
     }
 

@@ -83,11 +83,21 @@ struct MeshCounts {
 }
 
 fn mesh_counts(config: &CaseConfig) -> MeshCounts {
-    structured_counts(
-        config.mesh.cells,
-        config.mesh.diagonal,
-        config.mesh.periodic_flags(),
-    )
+    if let Some(m) = &config.mesh.loaded {
+        return MeshCounts {
+            triangles: m.num_cells() as f64,
+            facets: m.num_facet_indices() as f64,
+            vertices: m.num_vertex_indices() as f64,
+        };
+    }
+    match config.mesh.structured() {
+        Some(st) => structured_counts(st.cells, st.diagonal, st.periodic),
+        None => MeshCounts {
+            triangles: 0.0,
+            facets: 0.0,
+            vertices: 0.0,
+        },
+    }
 }
 
 fn structured_counts(cells: [usize; 2], diagonal: Diagonal, periodic: [bool; 2]) -> MeshCounts {

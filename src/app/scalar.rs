@@ -9,8 +9,7 @@ use super::{AppError, RunOptions};
 use crate::fem::{CellTables, DgField, LagrangeTriangle};
 use crate::flow::scalar::ScalarTransport;
 use crate::io::{self, CsvLog, CsvValue};
-use crate::mesh::rectangle;
-use crate::particles::{seed, ParticleBoundary, Tracker};
+use crate::particles::{seed, Tracker};
 use crate::projection::PdeProjectionParams;
 use serde_json::{Map, Value};
 use std::path::Path;
@@ -44,8 +43,11 @@ pub const CONVERGENCE_COLUMNS: [&str; 9] = [
 ];
 
 /// The initial / exact scalar field at time `t` for a constant velocity `a` (periodic).
-fn exact_scalar(config: &CaseConfig) -> impl Fn([f64; 2], f64) -> f64 + Sync + '_ {
-    let [[x0, y0], [x1, y1]] = config.mesh.domain;
+fn exact_scalar(
+    config: &CaseConfig,
+    domain: [[f64; 2]; 2],
+) -> impl Fn([f64; 2], f64) -> f64 + Sync + '_ {
+    let [[x0, y0], [x1, y1]] = domain;
     let t = config.transport.as_ref().expect("validated");
     let a = t.velocity;
     let initial = t.initial;
@@ -61,14 +63,12 @@ fn exact_scalar(config: &CaseConfig) -> impl Fn([f64; 2], f64) -> f64 + Sync + '
 /// Builds the scalar transport state of a case: mesh, `ψ_h^0` (nodal interpolant), particles
 /// carrying `ψ_h^0` evaluated in their host cell (validation.md#translating-pulse-table-1), tracker and projection.
 pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
-    let m = &config.mesh;
-    let mesh = rectangle(m.domain, m.cells, m.diagonal, m.periodic_flags())
-        .map_err(|e| AppError::Setup(format!("mesh: {e}")))?;
+    let mesh = std::sync::Arc::unwrap_or_clone(config.mesh.build().map_err(AppError::Setup)?);
     let k = config.discretisation.k;
     let basis = LagrangeTriangle::new(k);
-    let exact = exact_scalar(config);
+    let exact = exact_scalar(config, mesh.domain);
     let psi = DgField::interpolate(&mesh, &basis, 1, |x, o| o[0] = exact(x, 0.0));
-    let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+    let tracker = Tracker::new(&mesh, &[]);
     let mut particles = match config.particles.layout {
         Layout::Lattice => seed::regular_lattice(&mesh, &tracker.locator, config.particles.lattice),
         Layout::Random => {
@@ -162,7 +162,7 @@ pub fn run_scalar_steps(
     }
     let wall_s = start.elapsed().as_secs_f64();
     let k = config.discretisation.k;
-    let exact = exact_scalar(config);
+    let exact = exact_scalar(config, state.mesh.domain);
     let tables = CellTables::new(&state.projection.basis, 2 * k + 6);
     let t_final = state.time;
     let l2_error = state
@@ -195,7 +195,7 @@ impl ScalarRun {
     pub fn new(config: &CaseConfig) -> Result<Self, AppError> {
         let state = build_scalar(config)?;
         let (lo, hi) = state.psi.min_max();
-        let [[x0, y0], [x1, y1]] = config.mesh.domain;
+        let [[x0, y0], [x1, y1]] = state.mesh.domain;
         Ok(ScalarRun {
             state,
             config: config.clone(),
@@ -218,7 +218,7 @@ impl ScalarRun {
     /// `‖ψ − ψ_h‖_{L²}` against the exact translated field at the current time.
     pub fn l2_error(&self) -> f64 {
         let k = self.config.discretisation.k;
-        let exact = exact_scalar(&self.config);
+        let exact = exact_scalar(&self.config, self.state.mesh.domain);
         let tables = CellTables::new(&self.state.projection.basis, 2 * k + 6);
         let t = self.state.time;
         self.state
@@ -369,7 +369,7 @@ pub fn refined(config: &CaseConfig, k: usize, level: usize) -> CaseConfig {
     let mut c = config.clone();
     let s = 1usize << level;
     c.discretisation.k = k;
-    c.mesh.cells = [config.mesh.cells[0] * s, config.mesh.cells[1] * s];
+    c.mesh.cells = config.mesh.cells.map(|[nx, ny]| [nx * s, ny * s]);
     c.particles.lattice = [
         config.particles.lattice[0] * s,
         config.particles.lattice[1] * s,
@@ -434,9 +434,7 @@ pub fn convergence_scalar(
         .collect();
     let cost = |&(k, level): &(usize, usize)| {
         let c = refined(config, k, level);
-        let facets = 1.5
-            * (c.mesh.cells[0] * c.mesh.cells[1] * c.mesh.diagonal.triangles_per_rectangle())
-                as f64;
+        let facets = 1.5 * c.mesh.num_triangles().unwrap_or(0) as f64;
         c.time.steps() as f64 * (facets * (k + 1) as f64).powf(1.5)
     };
     let nbins = rayon::current_num_threads().clamp(1, jobs.len().max(1));

@@ -9,12 +9,10 @@ use super::{AppError, RunOptions};
 use crate::fem::{DgField, TraceKind};
 use crate::flow::two_phase::{MeshState, ParticleSlots, TwoPhase, TwoPhaseParams, TwoPhaseReport};
 use crate::flow::PhaseTimes;
-use crate::mesh::{rectangle, Side};
-use crate::particles::{seed, ParticleBoundary, Tracker};
+use crate::mesh::Side;
+use crate::particles::{seed, Tracker};
 use crate::projection::{project_bounded_l2, project_l2, ParticleView, PdeProjectionParams};
-use crate::stokes::{
-    BoundaryConditions, PressureGauge, StokesParameters, StokesSolver, WallCondition,
-};
+use crate::stokes::{BoundaryConditions, StokesParameters, StokesSolver, WallCondition};
 use serde_json::{Map, Value};
 use std::path::Path;
 
@@ -36,17 +34,42 @@ pub const TWO_PHASE_COLUMNS: [&str; 14] = [
     "wall_s",
 ];
 
+/// The Stokes boundary conditions of a case: `[boundaries]` by tag name; on a structured
+/// mesh the non-periodic sides default to no-slip and the periodic ones are `Periodic`.
+fn stokes_boundaries(config: &CaseConfig, mesh: &crate::mesh::Mesh) -> BoundaryConditions {
+    let mut bcs = BoundaryConditions::none();
+    if let Some(st) = config.mesh.structured() {
+        for side in Side::ALL {
+            let c = if st.periodic[side.axis()] {
+                WallCondition::Periodic
+            } else {
+                WallCondition::NoSlip
+            };
+            bcs = bcs.with_side(side, c);
+        }
+    }
+    for (name, wall) in &config.boundaries.0 {
+        bcs = bcs.with(
+            name,
+            match wall {
+                Wall::NoSlip => WallCondition::NoSlip,
+                Wall::FreeSlip => WallCondition::FreeSlip,
+                Wall::FreeSlipPenalty => WallCondition::FreeSlipPenalty,
+            },
+        );
+    }
+    let _ = mesh;
+    bcs
+}
+
 /// Builds the initial two-phase state of a case (method.md#initial-state): particles with `ρ_p` by side of the
 /// interface and `u_p = 0`, `ρ_h^0` by (bounded) ℓ² projection, all velocities zero.
 pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
-    let m = &config.mesh;
-    let periodic = m.periodic_flags();
-    let mesh = rectangle(m.domain, m.cells, m.diagonal, periodic)
-        .map_err(|e| AppError::Setup(format!("mesh: {e}")))?;
+    let mesh = std::sync::Arc::unwrap_or_clone(config.mesh.build().map_err(AppError::Setup)?);
     let k = config.discretisation.k;
     let fluid = config.fluid.as_ref().expect("validated");
     let iface = config.interface.as_ref().expect("validated");
-    let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+    let tracker = Tracker::new(&mesh, &[]);
     let mut particles = match config.particles.layout {
         Layout::Lattice => seed::regular_lattice(&mesh, &tracker.locator, config.particles.lattice),
         Layout::Random => {
@@ -88,29 +111,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         InitialDensity::L2 => project_l2(&mesh, &basis, &view),
     }
     .map_err(|e| AppError::Setup(format!("initial density: {e}")))?;
-    // Stokes boundary conditions
-    let walls = &config.boundaries;
-    let side_condition = |side: Side, wall: Wall| {
-        if periodic[side.axis()] {
-            WallCondition::Periodic
-        } else {
-            match wall {
-                Wall::NoSlip => WallCondition::NoSlip,
-                Wall::FreeSlip => WallCondition::FreeSlip,
-                Wall::FreeSlipPenalty => WallCondition::FreeSlipPenalty,
-            }
-        }
-    };
-    let bcs = BoundaryConditions {
-        sides: [
-            side_condition(Side::Left, walls.left),
-            side_condition(Side::Right, walls.right),
-            side_condition(Side::Bottom, walls.bottom),
-            side_condition(Side::Top, walls.top),
-        ],
-        velocity: None,
-        pressure_gauge: PressureGauge::Auto,
-    };
+    let bcs = stokes_boundaries(config, &mesh);
     let mut sp = StokesParameters::new(k).with_facet_velocity(match config.stokes.facet_velocity {
         FacetVelocity::Continuous => TraceKind::Continuous,
         FacetVelocity::Discontinuous => TraceKind::Discontinuous,

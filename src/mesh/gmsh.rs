@@ -234,6 +234,109 @@ pub enum GmshError {
     },
 }
 
+impl GmshMesh {
+    /// The pmflow [`Mesh`](super::Mesh) of this file: the triangles with their regions (the
+    /// physical surfaces; surfaces in no group form an unnamed region), the lines of physical
+    /// curves as tagged facets, and one periodic translation per distinct translation of the
+    /// curve links of `$Periodic` (from the link's affine map, else from its first node pair).
+    ///
+    /// # Errors
+    /// Whatever [`Mesh::new`](super::Mesh::new) refuses, and a periodic link whose nodes the
+    /// translations do not identify.
+    pub fn to_mesh(&self) -> Result<super::Mesh, super::MeshError> {
+        use super::{MeshData, MeshError, PeriodicTranslation, Tag};
+        let vertices: Vec<[f64; 2]> = self.points.iter().map(|p| [p[0], p[1]]).collect();
+        let name_of = |dim: usize, tag: i32| {
+            self.physical_names
+                .iter()
+                .find(|n| n.dim == dim && n.tag == tag)
+                .map(|n| n.name.clone())
+        };
+        // regions, in order of first appearance of their physical tag
+        let mut regions: Vec<Tag> = Vec::new();
+        let mut region_of: HashMap<i32, u32> = HashMap::new();
+        let mut cell_regions = Vec::with_capacity(self.cells.len());
+        for &t in &self.cell_tags {
+            let r = *region_of.entry(t).or_insert_with(|| {
+                regions.push(Tag {
+                    id: t,
+                    name: name_of(2, t).unwrap_or_default(),
+                });
+                (regions.len() - 1) as u32
+            });
+            cell_regions.push(r);
+        }
+        let mut facet_tags: Vec<Tag> = Vec::new();
+        let mut tag_of: HashMap<i32, u32> = HashMap::new();
+        let mut tagged_facets = Vec::with_capacity(self.facets.len());
+        for (&[a, b], &t) in self.facets.iter().zip(&self.facet_tags) {
+            let i = *tag_of.entry(t).or_insert_with(|| {
+                facet_tags.push(Tag {
+                    id: t,
+                    name: name_of(1, t).unwrap_or_else(|| format!("curve group {t}")),
+                });
+                (facet_tags.len() - 1) as u32
+            });
+            tagged_facets.push(([a, b], i));
+        }
+        let scale = bounding_scale(&vertices);
+        let mut periodic: Vec<PeriodicTranslation> = Vec::new();
+        for link in self.periodic.iter().filter(|l| l.dim == 1) {
+            let translation = match (&link.affine, link.nodes.first()) {
+                (Some(m), _) => [m[3], m[7]],
+                (None, Some(&[s, m])) => {
+                    let (x, y) = (vertices[s as usize], vertices[m as usize]);
+                    [x[0] - y[0], x[1] - y[1]]
+                }
+                (None, None) => continue,
+            };
+            let known = periodic.iter().any(|p| {
+                (p.translation[0] - translation[0]).hypot(p.translation[1] - translation[1])
+                    <= 1e-9 * scale
+            });
+            if !known {
+                periodic.push(PeriodicTranslation { translation });
+            }
+        }
+        let mesh = super::Mesh::new(MeshData {
+            vertices,
+            cells: self.cells.clone(),
+            cell_regions,
+            regions,
+            tagged_facets,
+            facet_tags,
+            periodic,
+        })?;
+        for link in &self.periodic {
+            for &[s, m] in &link.nodes {
+                if mesh.vertex_index(s as usize) != mesh.vertex_index(m as usize) {
+                    return Err(MeshError::Invalid(format!(
+                        "$Periodic: node {} (of {} {}) is not a translated copy of node {} on a \
+                         boundary facet",
+                        self.node_tags[s as usize],
+                        entity_word(link.dim),
+                        link.slave,
+                        self.node_tags[m as usize]
+                    )));
+                }
+            }
+        }
+        Ok(mesh)
+    }
+}
+
+fn bounding_scale(vertices: &[[f64; 2]]) -> f64 {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for v in vertices {
+        for a in 0..2 {
+            lo[a] = lo[a].min(v[a]);
+            hi[a] = hi[a].max(v[a]);
+        }
+    }
+    (hi[0] - lo[0]).max(hi[1] - lo[1])
+}
+
 fn in_file(file: &Option<String>) -> String {
     match file {
         Some(f) => format!("{f}: $Elements: "),

@@ -1,5 +1,5 @@
 //! Triangle meshes: topology (cell → vertex, cell → facet, facet → cell), affine cell geometry,
-//! boundary tags and periodic identification (docs/method.md#mesh-and-notation).
+//! named facet and cell tags, and periodic identification (docs/method.md#mesh-and-notation).
 //!
 //! Conventions
 //! * Cells are counter-clockwise triangles `[v0, v1, v2]`; local facet `j` is the edge opposite
@@ -8,9 +8,13 @@
 //!   `B` (x first, then y). Facet-space nodes are ordered along `A → B`, so both neighbouring
 //!   cells (and the two facets of a periodic pair, since a translation preserves the order) see
 //!   the same node order.
+//! * Tags. Facets may carry a [`Tag`] (a side of a structured mesh, or a Gmsh physical curve);
+//!   boundary conditions are given per tag name. Every cell has a region (a Gmsh physical
+//!   surface; one region `domain` for structured meshes).
 //! * Periodic boundaries are handled by identification: every facet and vertex has a
-//!   *representative* (itself, or its partner on the opposite side), and trace spaces number
-//!   their dofs by representative.
+//!   *representative* (itself, or its partner across a periodic translation), and trace spaces
+//!   number their dofs by representative. A [`Mesh`] is built from [`MeshData`] by one
+//!   constructor, [`Mesh::new`], whatever the mesh source (structured generator or Gmsh file).
 
 mod structured;
 
@@ -18,10 +22,13 @@ pub mod gmsh;
 
 pub use structured::{rectangle, Diagonal};
 
+use std::collections::HashMap;
+
 /// Sentinel for "no cell" in facet → cell connectivity (boundary facets). Private meaning only.
 pub(crate) const NO_CELL: u32 = u32::MAX;
 
-/// Which side of the axis-aligned bounding box a boundary facet lies on.
+/// The four sides of a structured rectangle mesh, whose facets carry the tags `left`, `right`,
+/// `bottom`, `top` (ids 1–4, in this order).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
@@ -45,6 +52,28 @@ impl Side {
             Side::Bottom | Side::Top => 1,
         }
     }
+    /// The tag name of this side.
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Left => "left",
+            Side::Right => "right",
+            Side::Bottom => "bottom",
+            Side::Top => "top",
+        }
+    }
+    /// Position in [`Side::ALL`] (also the index of the side's tag in a structured mesh).
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A named group of mesh entities: a side of a structured mesh, or a Gmsh physical group.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Tag {
+    /// Integer id (the Gmsh physical tag; 1–4 for the sides of a structured mesh).
+    pub id: i32,
+    /// Name, unique among the facet tags (resp. the regions) of a mesh.
+    pub name: String,
 }
 
 /// A mesh facet (edge in 2D).
@@ -56,10 +85,38 @@ pub struct Facet {
     pub cells: [u32; 2],
     /// Local facet index of this facet in `cells[0]` and `cells[1]`.
     pub local: [u8; 2],
-    /// Side of the domain for boundary facets.
-    pub boundary: Option<Side>,
-    /// Periodic partner facet (boundary facets of a periodic direction only).
+    /// Index into [`Mesh::facet_tags`] of the facet's tag, if it has one.
+    pub tag: Option<u32>,
+    /// Periodic partner facet (boundary facets of a periodic pair only).
     pub partner: Option<u32>,
+}
+
+/// A periodic translation: the boundary facets at `x + translation` of boundary facets at `x`
+/// are identified with them (the translated copies are the *images*, the others the
+/// *sources*, which represent both).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PeriodicTranslation {
+    /// `x_image − x_source`.
+    pub translation: [f64; 2],
+}
+
+/// Everything [`Mesh::new`] needs: vertices, cells, tags and periodic translations.
+#[derive(Clone, Debug, Default)]
+pub struct MeshData {
+    /// Vertex coordinates.
+    pub vertices: Vec<[f64; 2]>,
+    /// Triangles (any orientation; they are made counter-clockwise).
+    pub cells: Vec<[u32; 3]>,
+    /// Region of each cell (index into `regions`); empty: every cell in region 0.
+    pub cell_regions: Vec<u32>,
+    /// Region tags; empty: one region `domain` (id 1).
+    pub regions: Vec<Tag>,
+    /// Tagged facets: end vertices and the index into `facet_tags` (boundary or interior).
+    pub tagged_facets: Vec<([u32; 2], u32)>,
+    /// Facet tags.
+    pub facet_tags: Vec<Tag>,
+    /// Periodic translations, identified in this order.
+    pub periodic: Vec<PeriodicTranslation>,
 }
 
 /// Affine map `x = x0 + J ξ` of one cell from the reference triangle (0,0),(1,0),(0,1).
@@ -128,7 +185,8 @@ pub struct FacetGeometry {
     pub flipped: bool,
 }
 
-/// A conforming triangle mesh with optional periodic identification.
+/// A conforming triangle mesh with facet tags, cell regions and optional periodic
+/// identification.
 #[derive(Clone, Debug)]
 pub struct Mesh {
     /// Vertex coordinates.
@@ -139,12 +197,23 @@ pub struct Mesh {
     pub cell_facets: Vec<[u32; 3]>,
     /// Facets.
     pub facets: Vec<Facet>,
+    /// Facet tags ([`Facet::tag`] indexes this list).
+    pub facet_tags: Vec<Tag>,
+    /// Region tags ([`Mesh::cell_regions`] indexes this list).
+    pub regions: Vec<Tag>,
+    /// Region of each cell.
+    pub cell_regions: Vec<u32>,
     /// Axis-aligned bounding box `[[x0, y0], [x1, y1]]`.
     pub domain: [[f64; 2]; 2],
-    /// Periodic directions (x, y).
+    /// Axis directions (x, y) of a periodic translation by the bounding box's extent: global
+    /// point searches wrap these coordinates into the box.
     pub periodic: [bool; 2],
+    /// Periodic translations that identified at least one facet pair.
+    pub periodic_translations: Vec<PeriodicTranslation>,
     geometry: Vec<CellGeometry>,
     facet_geometry: Vec<[FacetGeometry; 3]>,
+    /// Translation applied to a point crossing facet `f` into its periodic partner.
+    facet_shift: HashMap<u32, [f64; 2]>,
     /// Representative (after periodic identification) of each facet.
     facet_rep: Vec<u32>,
     /// Compact index of each representative facet, `u32::MAX` for non-representatives.
@@ -167,37 +236,92 @@ pub enum MeshError {
         /// Its signed area.
         area: f64,
     },
-    /// Invalid generator parameters.
+    /// Invalid generator parameters or mesh data.
     #[error("{0}")]
     Invalid(String),
     /// Periodic identification failed.
-    #[error("periodic identification in {axis} failed: {reason}")]
+    #[error("periodic identification by {translation:?} failed: {reason}")]
     Periodic {
-        /// "x" or "y".
-        axis: &'static str,
+        /// The translation.
+        translation: [f64; 2],
         /// What went wrong.
         reason: String,
     },
 }
 
 impl Mesh {
-    /// Builds topology and geometry from vertices and cells (any orientation; cells are made
-    /// counter-clockwise). Boundary facets are tagged by the side of the bounding box they lie on.
+    /// A mesh of a box-shaped domain from vertices and cells (any orientation): boundary
+    /// facets get the tags `left`, `right`, `bottom`, `top` of the side of the bounding box
+    /// they lie on (none if on no side), and the sides normal to each flagged axis are
+    /// identified periodically. A convenience over [`Mesh::new`] for meshes of a rectangle.
     pub fn from_cells(
         vertices: Vec<[f64; 2]>,
-        mut cells: Vec<[u32; 3]>,
+        cells: Vec<[u32; 3]>,
         periodic: [bool; 2],
     ) -> Result<Mesh, MeshError> {
-        let mut lo = [f64::INFINITY; 2];
-        let mut hi = [f64::NEG_INFINITY; 2];
-        for v in &vertices {
-            for a in 0..2 {
-                lo[a] = lo[a].min(v[a]);
-                hi[a] = hi[a].max(v[a]);
+        let [lo, hi] = bounding_box(&vertices);
+        let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tol = 1e-10 * scale;
+        let edges =
+            gmsh::edge_connectivity(&cells).map_err(|e| MeshError::Invalid(e.to_string()))?;
+        let mut tagged_facets = Vec::new();
+        for e in 0..edges.len() {
+            if !edges.is_boundary(e) {
+                continue;
             }
+            let [a, b] = edges.vertices[e];
+            let (p, q) = (vertices[a as usize], vertices[b as usize]);
+            let on = |x: f64, y: f64, c: f64| (x - c).abs() < tol && (y - c).abs() < tol;
+            let side = if on(p[0], q[0], lo[0]) {
+                Side::Left
+            } else if on(p[0], q[0], hi[0]) {
+                Side::Right
+            } else if on(p[1], q[1], lo[1]) {
+                Side::Bottom
+            } else if on(p[1], q[1], hi[1]) {
+                Side::Top
+            } else {
+                continue;
+            };
+            tagged_facets.push(([a, b], side.index() as u32));
         }
+        let data = MeshData {
+            periodic: box_translations([lo, hi], periodic),
+            vertices,
+            cells,
+            tagged_facets,
+            facet_tags: side_tags(),
+            ..MeshData::default()
+        };
+        Mesh::new(data)
+    }
+
+    /// Builds topology, geometry, tags and periodic identification from `data`.
+    ///
+    /// # Errors
+    /// Degenerate cells, edges shared by more than two cells, tagged facets that are not edges
+    /// of the cells, inconsistent tag indices, and periodic translations whose image facets
+    /// have no source facet.
+    pub fn new(data: MeshData) -> Result<Mesh, MeshError> {
+        let MeshData {
+            vertices,
+            mut cells,
+            mut cell_regions,
+            mut regions,
+            mut tagged_facets,
+            facet_tags,
+            periodic,
+        } = data;
+        let [lo, hi] = bounding_box(&vertices);
         let domain = [lo, hi];
+        let nv = vertices.len();
         for (c, cell) in cells.iter_mut().enumerate() {
+            if cell.iter().any(|&v| v as usize >= nv) {
+                return Err(MeshError::Invalid(format!(
+                    "cell {c} refers to vertex {} of {nv}",
+                    cell.iter().max().copied().unwrap_or(0)
+                )));
+            }
             let area = signed_area(&vertices, cell);
             if area == 0.0 || !area.is_finite() {
                 return Err(MeshError::DegenerateCell { cell: c, area });
@@ -206,8 +330,25 @@ impl Mesh {
                 cell.swap(1, 2);
             }
         }
+        if regions.is_empty() {
+            regions.push(Tag {
+                id: 1,
+                name: "domain".into(),
+            });
+        }
+        if cell_regions.is_empty() {
+            cell_regions = vec![0; cells.len()];
+        }
+        if cell_regions.len() != cells.len()
+            || cell_regions.iter().any(|&r| r as usize >= regions.len())
+        {
+            return Err(MeshError::Invalid(
+                "cell regions do not match the cells and region tags".into(),
+            ));
+        }
+        check_unique_names(&facet_tags, "facet")?;
+        check_unique_names(&regions, "region")?;
         // Facets from sorted vertex pairs.
-        let nv = vertices.len();
         let mut edges: Vec<(u64, u32, u8)> = Vec::with_capacity(cells.len() * 3);
         for (c, cell) in cells.iter().enumerate() {
             for j in 0..3 {
@@ -218,6 +359,20 @@ impl Mesh {
             }
         }
         edges.sort_unstable();
+        // Tagged facets, sorted by the same key for a merge with the edges.
+        let mut tag_keys: Vec<(u64, u32)> = Vec::with_capacity(tagged_facets.len());
+        for ([a, b], t) in tagged_facets.drain(..) {
+            if a as usize >= nv || b as usize >= nv || a == b || t as usize >= facet_tags.len() {
+                return Err(MeshError::Invalid(format!(
+                    "tagged facet ({a}, {b}) with tag index {t} is not valid"
+                )));
+            }
+            let (a, b) = (a.min(b) as u64, a.max(b) as u64);
+            tag_keys.push((a * nv as u64 + b, t));
+        }
+        tag_keys.sort_unstable();
+        tag_keys.dedup();
+        let mut next_tag = 0;
         let mut facets: Vec<Facet> = Vec::with_capacity(edges.len() / 2 + 1);
         let mut cell_facets = vec![[0u32; 3]; cells.len()];
         let mut i = 0;
@@ -230,12 +385,32 @@ impl Mesh {
             } else {
                 (b, a)
             };
+            while next_tag < tag_keys.len() && tag_keys[next_tag].0 < key {
+                let (k, _) = tag_keys[next_tag];
+                return Err(MeshError::Invalid(format!(
+                    "tagged facet ({}, {}) is not an edge of the cells",
+                    k / nv as u64,
+                    k % nv as u64
+                )));
+            }
+            let mut tag = None;
+            if next_tag < tag_keys.len() && tag_keys[next_tag].0 == key {
+                tag = Some(tag_keys[next_tag].1);
+                next_tag += 1;
+                if next_tag < tag_keys.len() && tag_keys[next_tag].0 == key {
+                    return Err(MeshError::Invalid(format!(
+                        "facet ({a}, {b}) carries two tags, `{}` and `{}`",
+                        facet_tags[tag_keys[next_tag - 1].1 as usize].name,
+                        facet_tags[tag_keys[next_tag].1 as usize].name
+                    )));
+                }
+            }
             let f = facets.len() as u32;
             let mut facet = Facet {
                 vertices: [va, vb],
                 cells: [c, NO_CELL],
                 local: [j, 0],
-                boundary: None,
+                tag,
                 partner: None,
             };
             cell_facets[c as usize][j as usize] = f;
@@ -255,22 +430,12 @@ impl Mesh {
             }
             facets.push(facet);
         }
-        let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
-        let tol = 1e-10 * scale;
-        for facet in facets.iter_mut().filter(|f| f.cells[1] == NO_CELL) {
-            let p = vertices[facet.vertices[0] as usize];
-            let q = vertices[facet.vertices[1] as usize];
-            facet.boundary = if (p[0] - lo[0]).abs() < tol && (q[0] - lo[0]).abs() < tol {
-                Some(Side::Left)
-            } else if (p[0] - hi[0]).abs() < tol && (q[0] - hi[0]).abs() < tol {
-                Some(Side::Right)
-            } else if (p[1] - lo[1]).abs() < tol && (q[1] - lo[1]).abs() < tol {
-                Some(Side::Bottom)
-            } else if (p[1] - hi[1]).abs() < tol && (q[1] - hi[1]).abs() < tol {
-                Some(Side::Top)
-            } else {
-                None
-            };
+        if let Some(&(k, _)) = tag_keys.get(next_tag) {
+            return Err(MeshError::Invalid(format!(
+                "tagged facet ({}, {}) is not an edge of the cells",
+                k / nv as u64,
+                k % nv as u64
+            )));
         }
         let geometry: Vec<CellGeometry> = cells
             .iter()
@@ -307,82 +472,134 @@ impl Mesh {
             cells,
             cell_facets,
             facets,
+            facet_tags,
+            regions,
+            cell_regions,
             domain,
             periodic: [false; 2],
+            periodic_translations: Vec::new(),
             geometry,
             facet_geometry,
+            facet_shift: HashMap::new(),
         };
-        for axis in 0..2 {
-            if periodic[axis] {
-                mesh.identify_periodic(axis)?;
-            }
+        for t in periodic {
+            mesh.identify_periodic(t)?;
         }
         mesh.number_representatives();
         Ok(mesh)
     }
 
-    /// Identifies the boundary facets and vertices of the two sides normal to `axis`
-    /// (translation by the domain length).
-    fn identify_periodic(&mut self, axis: usize) -> Result<(), MeshError> {
-        let name = ["x", "y"][axis];
-        let other = 1 - axis;
-        let (lo_side, hi_side) = if axis == 0 {
-            (Side::Left, Side::Right)
-        } else {
-            (Side::Bottom, Side::Top)
+    /// Identifies every boundary facet whose translate by `−t` is a boundary facet (the image
+    /// and its source), and their vertices in order (a translation keeps the canonical
+    /// orientation).
+    fn identify_periodic(&mut self, t: PeriodicTranslation) -> Result<(), MeshError> {
+        let tr = t.translation;
+        let [lo, hi] = self.domain;
+        let scale = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tol = 1e-9 * scale;
+        if !(tr[0].is_finite() && tr[1].is_finite()) || tr[0].hypot(tr[1]) <= tol {
+            return Err(MeshError::Periodic {
+                translation: tr,
+                reason: "the translation must be finite and nonzero".into(),
+            });
+        }
+        let key = |x: [f64; 2]| [(x[0] / tol).round() as i64, (x[1] / tol).round() as i64];
+        let boundary: Vec<u32> = (0..self.facets.len() as u32)
+            .filter(|&f| {
+                let facet = &self.facets[f as usize];
+                facet.cells[1] == NO_CELL && facet.partner.is_none()
+            })
+            .collect();
+        let mut by_midpoint: HashMap<[i64; 2], u32> = HashMap::with_capacity(boundary.len());
+        for &f in &boundary {
+            by_midpoint.insert(key(self.facet_midpoint(f as usize)), f);
+        }
+        let find = |m: [f64; 2]| -> Option<u32> {
+            let [kx, ky] = key(m);
+            for dx in [0, -1, 1] {
+                for dy in [0, -1, 1] {
+                    if let Some(&f) = by_midpoint.get(&[kx + dx, ky + dy]) {
+                        return Some(f);
+                    }
+                }
+            }
+            None
         };
-        let period = self.domain[1][axis] - self.domain[0][axis];
-        let tol = 1e-9 * period.max(self.domain[1][other] - self.domain[0][other]);
-        let key = |x: f64| (x / tol).round() as i64;
-        // Vertices: map every vertex on the high side to the vertex on the low side.
-        let mut lo_vertices = std::collections::HashMap::new();
-        for (v, x) in self.vertices.iter().enumerate() {
-            if (x[axis] - self.domain[0][axis]).abs() < tol {
-                lo_vertices.insert(key(x[other]), v as u32);
+        let mut pairs = Vec::new();
+        for &f in &boundary {
+            let m = self.facet_midpoint(f as usize);
+            let Some(s) = find([m[0] - tr[0], m[1] - tr[1]]) else {
+                continue;
+            };
+            if s == f {
+                continue;
             }
-        }
-        for v in 0..self.vertices.len() {
-            let x = self.vertices[v];
-            if (x[axis] - self.domain[1][axis]).abs() < tol {
-                let Some(&m) = lo_vertices.get(&key(x[other])) else {
+            // the end points must match too
+            let [a, b] = self.facets[f as usize].vertices;
+            let [sa, sb] = self.facets[s as usize].vertices;
+            for (v, w) in [(a, sa), (b, sb)] {
+                let (x, y) = (self.vertices[v as usize], self.vertices[w as usize]);
+                let d = (x[0] - tr[0] - y[0]).hypot(x[1] - tr[1] - y[1]);
+                if d > tol {
                     return Err(MeshError::Periodic {
-                        axis: name,
-                        reason: format!("vertex {v} at {x:?} has no partner"),
+                        translation: tr,
+                        reason: format!(
+                            "facet {f} (midpoint {m:?}) and facet {s} match at their midpoints \
+                             but not at vertex {v}"
+                        ),
                     });
-                };
-                self.vertex_rep[v] = m;
+                }
             }
+            pairs.push((f, s));
         }
-        // Compose with earlier identifications (corners for bi-periodic meshes).
+        if pairs.is_empty() {
+            return Err(MeshError::Periodic {
+                translation: tr,
+                reason: "no boundary facet has a translated copy".into(),
+            });
+        }
+        for &(f, s) in &pairs {
+            if self.facets[s as usize].partner.is_some()
+                || self.facets[f as usize].partner.is_some()
+            {
+                return Err(MeshError::Periodic {
+                    translation: tr,
+                    reason: format!("facet {f} or {s} is already periodic"),
+                });
+            }
+            self.facets[f as usize].partner = Some(s);
+            self.facets[s as usize].partner = Some(f);
+            self.facet_rep[f as usize] = s;
+            self.facet_shift.insert(f, [-tr[0], -tr[1]]);
+            self.facet_shift.insert(s, tr);
+            let [a, b] = self.facets[f as usize].vertices;
+            let [sa, sb] = self.facets[s as usize].vertices;
+            self.vertex_rep[a as usize] = sa;
+            self.vertex_rep[b as usize] = sb;
+        }
+        // Compose with earlier identifications (corners of bi-periodic meshes).
         for v in 0..self.vertices.len() {
             let mut r = self.vertex_rep[v];
+            let mut hops = 0;
             while self.vertex_rep[r as usize] != r {
                 r = self.vertex_rep[r as usize];
+                hops += 1;
+                if hops > self.vertices.len() {
+                    return Err(MeshError::Periodic {
+                        translation: tr,
+                        reason: format!("vertex {v} is identified with itself in a cycle"),
+                    });
+                }
             }
             self.vertex_rep[v] = r;
         }
-        let mut lo_facets = std::collections::HashMap::new();
-        for (f, facet) in self.facets.iter().enumerate() {
-            if facet.boundary == Some(lo_side) {
-                let m = self.facet_midpoint(f);
-                lo_facets.insert(key(m[other]), f as u32);
+        for a in 0..2 {
+            let extent = hi[a] - lo[a];
+            if tr[1 - a] == 0.0 && (tr[a].abs() - extent).abs() <= tol {
+                self.periodic[a] = true;
             }
         }
-        for f in 0..self.facets.len() {
-            if self.facets[f].boundary == Some(hi_side) {
-                let m = self.facet_midpoint(f);
-                let Some(&p) = lo_facets.get(&key(m[other])) else {
-                    return Err(MeshError::Periodic {
-                        axis: name,
-                        reason: format!("facet {f} at {m:?} has no partner"),
-                    });
-                };
-                self.facets[f].partner = Some(p);
-                self.facets[p as usize].partner = Some(f as u32);
-                self.facet_rep[f] = p;
-            }
-        }
-        self.periodic[axis] = true;
+        self.periodic_translations.push(t);
         Ok(())
     }
 
@@ -476,13 +693,7 @@ impl Mesh {
             return Some((other as usize, [0.0, 0.0]));
         }
         let p = f.partner? as usize;
-        let shift = match f.boundary {
-            Some(Side::Left) => [self.domain[1][0] - self.domain[0][0], 0.0],
-            Some(Side::Right) => [self.domain[0][0] - self.domain[1][0], 0.0],
-            Some(Side::Bottom) => [0.0, self.domain[1][1] - self.domain[0][1]],
-            Some(Side::Top) => [0.0, self.domain[0][1] - self.domain[1][1]],
-            None => return None,
-        };
+        let shift = self.facet_shift[&self.cell_facets[c][j]];
         Some((self.facets[p].cells[0] as usize, shift))
     }
     /// Whether facet `f` lies on a non-periodic part of the boundary.
@@ -490,6 +701,14 @@ impl Mesh {
     pub fn is_exterior(&self, f: usize) -> bool {
         let facet = &self.facets[f];
         facet.cells[1] == NO_CELL && facet.partner.is_none()
+    }
+    /// Index into [`Mesh::facet_tags`] of the facet tag named `name`.
+    pub fn facet_tag_index(&self, name: &str) -> Option<usize> {
+        self.facet_tags.iter().position(|t| t.name == name)
+    }
+    /// The tag of facet `f`, if it has one.
+    pub fn facet_tag(&self, f: usize) -> Option<&Tag> {
+        self.facets[f].tag.map(|t| &self.facet_tags[t as usize])
     }
     /// Smallest cell diameter.
     pub fn min_diameter(&self) -> f64 {
@@ -502,6 +721,55 @@ impl Mesh {
     pub fn area(&self) -> f64 {
         self.geometry.iter().map(|g| g.area()).sum()
     }
+}
+
+/// The tags `left`, `right`, `bottom`, `top` (ids 1–4) of a structured mesh's sides.
+pub fn side_tags() -> Vec<Tag> {
+    Side::ALL
+        .iter()
+        .map(|s| Tag {
+            id: s.index() as i32 + 1,
+            name: s.name().to_string(),
+        })
+        .collect()
+}
+
+/// The periodic translations of a box `[lo, hi]` in the flagged axis directions (x first).
+pub fn box_translations(domain: [[f64; 2]; 2], periodic: [bool; 2]) -> Vec<PeriodicTranslation> {
+    let [lo, hi] = domain;
+    (0..2)
+        .filter(|&a| periodic[a])
+        .map(|a| {
+            let mut translation = [0.0; 2];
+            translation[a] = hi[a] - lo[a];
+            PeriodicTranslation { translation }
+        })
+        .collect()
+}
+
+fn bounding_box(vertices: &[[f64; 2]]) -> [[f64; 2]; 2] {
+    let mut lo = [f64::INFINITY; 2];
+    let mut hi = [f64::NEG_INFINITY; 2];
+    for v in vertices {
+        for a in 0..2 {
+            lo[a] = lo[a].min(v[a]);
+            hi[a] = hi[a].max(v[a]);
+        }
+    }
+    [lo, hi]
+}
+
+fn check_unique_names(tags: &[Tag], what: &str) -> Result<(), MeshError> {
+    let mut seen = std::collections::HashSet::new();
+    for t in tags {
+        if !seen.insert(t.name.as_str()) {
+            return Err(MeshError::Invalid(format!(
+                "two {what} tags are named `{}`",
+                t.name
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn lex_less(p: [f64; 2], q: [f64; 2]) -> bool {
@@ -556,7 +824,7 @@ mod tests {
                 m.vertices.len() as i64 - m.facets.len() as i64 + m.num_cells() as i64,
                 1
             );
-            let nb = m.facets.iter().filter(|f| f.boundary.is_some()).count();
+            let nb = m.facets.iter().filter(|f| f.tag.is_some()).count();
             assert_eq!(nb, 2 * (4 + 3));
         }
     }

@@ -1,6 +1,6 @@
 //! Structured rectangle meshes with DOLFIN's diagonal conventions (docs/method.md#mesh-and-notation).
 
-use super::{Mesh, MeshError};
+use super::{box_translations, side_tags, Mesh, MeshData, MeshError, Side};
 
 /// How each rectangle of a structured mesh is split into triangles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -122,7 +122,25 @@ pub fn rectangle(
             }
         }
     }
-    Mesh::from_cells(vertices, tris, periodic)
+    // the sides' facets, tagged left, right, bottom, top
+    let grid = |i: usize, j: usize| (j * (nx + 1) + i) as u32;
+    let mut tagged_facets = Vec::with_capacity(2 * (nx + ny));
+    for j in 0..ny {
+        tagged_facets.push(([grid(0, j), grid(0, j + 1)], Side::Left.index() as u32));
+        tagged_facets.push(([grid(nx, j), grid(nx, j + 1)], Side::Right.index() as u32));
+    }
+    for i in 0..nx {
+        tagged_facets.push(([grid(i, 0), grid(i + 1, 0)], Side::Bottom.index() as u32));
+        tagged_facets.push(([grid(i, ny), grid(i + 1, ny)], Side::Top.index() as u32));
+    }
+    Mesh::new(MeshData {
+        vertices,
+        cells: tris,
+        tagged_facets,
+        facet_tags: side_tags(),
+        periodic: box_translations(domain, periodic),
+        ..MeshData::default()
+    })
 }
 
 #[cfg(test)]

@@ -314,7 +314,7 @@ mod tests {
             basis: &basis,
             field: &field,
         };
-        let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+        let tracker = Tracker::new(&mesh, &[ParticleBoundary::Closed; 4]);
         let mut p = Particles::new(mesh.num_cells());
         let x0 = [0.25, 0.25];
         p.push(x0, tracker.locator.find(&mesh, x0).unwrap());
@@ -357,7 +357,7 @@ mod tests {
             [true, true],
         )
         .unwrap();
-        let tracker = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+        let tracker = Tracker::new(&mesh, &[ParticleBoundary::Closed; 4]);
         let mut p = Particles::new(mesh.num_cells());
         let mut rng = crate::particles::Rng::new(3);
         for _ in 0..500 {
@@ -414,7 +414,7 @@ mod tests {
         .unwrap();
         let mut b = [ParticleBoundary::Closed; 4];
         b[1] = ParticleBoundary::Open;
-        let tracker = Tracker::new(&mesh, b);
+        let tracker = Tracker::new(&mesh, &b);
         let mut p = Particles::new(mesh.num_cells());
         for i in 0..10 {
             for j in 0..10 {

@@ -2,7 +2,7 @@
 //! tracking across facet planes with periodic, closed (reflecting) and open boundaries
 //! (docs/method.md#tracking-through-the-mesh, method.md#particle-boundaries).
 
-use crate::mesh::{barycentric, Mesh, Side};
+use crate::mesh::{barycentric, Mesh};
 
 /// What happens to a particle path that reaches a (non-periodic) boundary side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -122,8 +122,9 @@ impl CellLocator {
 pub struct Tracker {
     /// Global-search fallback.
     pub locator: CellLocator,
-    /// Behaviour on each non-periodic side (index: `Side as usize` order left, right, bottom, top).
-    pub boundaries: [ParticleBoundary; 4],
+    /// Behaviour at the boundary facets of each facet tag (index into `Mesh::facet_tags`;
+    /// tags beyond the list and untagged facets are closed).
+    pub boundaries: Vec<ParticleBoundary>,
 }
 
 /// Result of tracking one path.
@@ -142,21 +143,13 @@ pub enum TrackResult {
     Lost,
 }
 
-fn side_index(s: Side) -> usize {
-    match s {
-        Side::Left => 0,
-        Side::Right => 1,
-        Side::Bottom => 2,
-        Side::Top => 3,
-    }
-}
-
 impl Tracker {
-    /// A tracker with the given boundary behaviour.
-    pub fn new(mesh: &Mesh, boundaries: [ParticleBoundary; 4]) -> Self {
+    /// A tracker with the given boundary behaviour per facet tag (index into
+    /// `Mesh::facet_tags`; for a structured mesh the order left, right, bottom, top).
+    pub fn new(mesh: &Mesh, boundaries: &[ParticleBoundary]) -> Self {
         Tracker {
             locator: CellLocator::new(mesh),
-            boundaries,
+            boundaries: boundaries.to_vec(),
         }
     }
 
@@ -211,9 +204,9 @@ impl Tracker {
                 }
                 None => {
                     let f = mesh.cell_facets[cell][j_exit] as usize;
-                    let side = mesh.facets[f].boundary;
-                    let bc = side
-                        .map(|s| self.boundaries[side_index(s)])
+                    let bc = mesh.facets[f]
+                        .tag
+                        .and_then(|t| self.boundaries.get(t as usize).copied())
                         .unwrap_or(ParticleBoundary::Closed);
                     match bc {
                         ParticleBoundary::Open => return TrackResult::Escaped,
@@ -279,7 +272,7 @@ mod tests {
             [false; 2],
         )
         .unwrap();
-        let tr = Tracker::new(&mesh, [ParticleBoundary::Closed; 4]);
+        let tr = Tracker::new(&mesh, &[ParticleBoundary::Closed; 4]);
         let x0 = [0.975, 0.475];
         let c0 = tr.locator.find(&mesh, x0).unwrap();
         match tr.track(&mesh, c0, x0, [0.05, 0.0]) {
@@ -303,7 +296,7 @@ mod tests {
         .unwrap();
         let mut b = [ParticleBoundary::Closed; 4];
         b[1] = ParticleBoundary::Open;
-        let tr = Tracker::new(&mesh, b);
+        let tr = Tracker::new(&mesh, &b);
         let x0 = [0.96, 0.5];
         let c0 = tr.locator.find(&mesh, x0).unwrap();
         assert_eq!(tr.track(&mesh, c0, x0, [0.05, 0.05]), TrackResult::Escaped);

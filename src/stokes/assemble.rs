@@ -114,6 +114,7 @@ pub fn condense_matrices(
         gravity: [0.0; 2],
         force: None,
     };
+    let rotations = !boundary.rotated.is_empty();
     buffers
         .condensed
         .par_chunks_mut(nf * nf)
@@ -130,6 +131,9 @@ pub fn condense_matrices(
                 cell_matrix_blocks(tables, &cell, &kernel, &mut s.blocks);
                 condense_cell(&s.blocks, &mut s.condensation, sk, bk)
                     .map_err(|source| StokesError::LocalSolve { cell: c, source })?;
+                if rotations {
+                    boundary.rotate_cell_matrix(c, nf, sk);
+                }
                 all_finite(sk, c, "condensed block")
             },
         )
@@ -174,6 +178,7 @@ pub fn condense_loads(
         dt: kernel.dt,
     };
     let previous = inputs.time_step.map(|t| t.previous_velocity);
+    let rotations = !boundary.rotated.is_empty();
     buffers
         .condensed_rhs
         .par_chunks_mut(nf)
@@ -186,6 +191,9 @@ pub fn condense_loads(
                 let cell = cell_data(mesh, spaces, boundary, &coefficients, previous, c);
                 cell_load(tables, &cell, &kernel, q);
                 condense_load(bk, nl, nf, q, rk);
+                if rotations {
+                    boundary.rotate_cell_load(c, rk);
+                }
                 all_finite(rk, c, "condensed load")
             },
         )

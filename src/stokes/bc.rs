@@ -1,9 +1,16 @@
 //! Boundary conditions and the pressure gauge of the Stokes step (docs/method.md#stokes-boundary-conditions).
 //!
+//! Conditions are given per facet-tag name ([`BoundaryConditions::with`]); facets of a tag
+//! without a condition take the default, if one is set.
 //! * No-slip / prescribed velocity: strong Dirichlet conditions on every facet-velocity dof of
 //!   the boundary facets (both components), eliminated symmetrically from the condensed system.
-//! * Free slip, strong (`FreeSlip`): the normal component of `ū_h` on an axis-aligned wall is
-//!   fixed to 0. At a corner of two free-slip walls the shared CG vertex gets both, i.e. `ū = 0`.
+//! * Free slip, strong (`FreeSlip`): the normal component of `ū_h` is fixed to 0 at every
+//!   facet-velocity node of the wall. On an axis-aligned wall that is one Cartesian component.
+//!   On an inclined or curved (faceted) wall the node's two components are rotated to the
+//!   normal–tangential frame of the wall (the length-weighted mean normal of the node's
+//!   free-slip facets) in the condensed cell systems, the normal one is fixed, and the solution
+//!   is rotated back. Where the normals of the node's free-slip facets differ by more than
+//!   45° (a corner) both components are fixed, i.e. `ū = 0`.
 //! * Free slip, penalty (`FreeSlipPenalty`): the term `(P_fs/h_K)(ū·n)(w̄·n)` of the global
 //!   momentum equation; `ū_h·n = O(1/P_fs)`, not zero.
 //! * Periodic: the identification of the mesh, inherited by both trace spaces.
@@ -22,22 +29,23 @@ use super::spaces::StokesSpaces;
 use super::StokesError;
 use crate::linalg::Constraints;
 use crate::mesh::{Mesh, Side};
+use std::collections::HashMap;
 use std::sync::Arc;
 
-/// Condition on one side of the bounding box.
+/// Condition on the facets of one tag.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WallCondition {
     /// `ū = 0` strongly.
     NoSlip,
     /// `ū = g(x)` strongly, `g` from [`BoundaryConditions::velocity`].
     Velocity,
-    /// `ū·n = 0` strongly (axis-aligned wall), tangential traction free.
+    /// `ū·n = 0` strongly (any wall orientation), tangential traction free.
     FreeSlip,
     /// Penalty `(P_fs/h_K)(ū·n)(w̄·n)` (reference lock exchange / dam break).
     FreeSlipPenalty,
     /// `(2μ ε(u) − p I) n = 0`, natural.
     TractionFree,
-    /// Periodic side (the mesh must be periodic in that direction).
+    /// The tag's facets are periodic (the mesh must identify every one of them).
     Periodic,
 }
 
@@ -54,15 +62,19 @@ pub enum PressureGauge {
     Free,
 }
 
-/// Prescribed velocity `g(x)` on `Velocity` sides.
+/// Prescribed velocity `g(x)` on `Velocity` boundaries.
 pub type VelocityFunction = Arc<dyn Fn([f64; 2]) -> [f64; 2] + Send + Sync>;
 
-/// Boundary conditions per side of the bounding box (order of [`Side::ALL`]).
+/// Boundary conditions by facet-tag name, with an optional default for the other boundary
+/// facets.
 #[derive(Clone)]
 pub struct BoundaryConditions {
-    /// Conditions for left, right, bottom, top.
-    pub sides: [WallCondition; 4],
-    /// Velocity on `Velocity` sides.
+    /// `(tag name, condition)` pairs; a later pair for the same name replaces an earlier one.
+    pub by_name: Vec<(String, WallCondition)>,
+    /// Condition of boundary facets whose tag has no pair (and of untagged facets); `None`:
+    /// such facets are an error.
+    pub default: Option<WallCondition>,
+    /// Velocity on `Velocity` boundaries.
     pub velocity: Option<VelocityFunction>,
     /// Pressure gauge.
     pub pressure_gauge: PressureGauge,
@@ -71,49 +83,71 @@ pub struct BoundaryConditions {
 impl std::fmt::Debug for BoundaryConditions {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("BoundaryConditions")
-            .field("sides", &self.sides)
+            .field("by_name", &self.by_name)
+            .field("default", &self.default)
             .field("velocity", &self.velocity.as_ref().map(|_| "fn"))
             .field("pressure_gauge", &self.pressure_gauge)
             .finish()
     }
 }
 
-fn side_index(side: Side) -> usize {
-    match side {
-        Side::Left => 0,
-        Side::Right => 1,
-        Side::Bottom => 2,
-        Side::Top => 3,
-    }
-}
-
 impl BoundaryConditions {
-    /// No-slip on all four sides, automatic gauge.
+    /// No-slip on every boundary facet (the default), automatic gauge.
     pub fn no_slip() -> Self {
         BoundaryConditions {
-            sides: [WallCondition::NoSlip; 4],
+            by_name: Vec::new(),
+            default: Some(WallCondition::NoSlip),
             velocity: None,
             pressure_gauge: PressureGauge::Auto,
         }
     }
-    /// Replaces the condition of `side`.
-    pub fn with_side(mut self, side: Side, condition: WallCondition) -> Self {
-        self.sides[side_index(side)] = condition;
+    /// No default: every boundary facet needs a condition by name.
+    pub fn none() -> Self {
+        BoundaryConditions {
+            default: None,
+            ..BoundaryConditions::no_slip()
+        }
+    }
+    /// Sets the condition of the facets tagged `name`.
+    pub fn with(mut self, name: &str, condition: WallCondition) -> Self {
+        self.by_name.retain(|(n, _)| n != name);
+        self.by_name.push((name.to_string(), condition));
         self
+    }
+    /// Sets the condition of a side of a structured mesh (its tag `left`, `right`, …).
+    pub fn with_side(self, side: Side, condition: WallCondition) -> Self {
+        self.with(side.name(), condition)
     }
     /// Sets the prescribed velocity function.
     pub fn with_velocity(mut self, g: VelocityFunction) -> Self {
         self.velocity = Some(g);
         self
     }
-    /// The condition of `side`.
-    pub fn condition(&self, side: Side) -> WallCondition {
-        self.sides[side_index(side)]
+    /// The condition given for `name`, else the default.
+    pub fn condition(&self, name: &str) -> Option<WallCondition> {
+        self.by_name
+            .iter()
+            .rev()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| *c)
+            .or(self.default)
     }
 }
 
+/// A facet-velocity node whose two components are solved in the wall's normal–tangential
+/// frame: condensed dofs `(normal, tangential)` = `(velocity_dof(d, 0), velocity_dof(d, 1))`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotatedNode {
+    /// Condensed dof of the x component (the normal one after rotation).
+    pub x_dof: u32,
+    /// Condensed dof of the y component (the tangential one after rotation).
+    pub y_dof: u32,
+    /// Unit wall normal `n`; the tangent is `(−n_y, n_x)`.
+    pub normal: [f64; 2],
+}
+
 /// Boundary data resolved on one mesh and space: constrained condensed dofs, penalty
-/// free-slip facets and the pinned pressure dof.
+/// free-slip facets, rotated free-slip nodes and the pinned pressure dof.
 #[derive(Clone, Debug)]
 pub struct BoundaryData {
     /// Constrained condensed dofs (velocity components and the pinned pressure dof).
@@ -122,58 +156,119 @@ pub struct BoundaryData {
     pub free_slip_facets: Vec<bool>,
     /// The pinned facet-pressure dof (condensed index), if any.
     pub pinned_pressure: Option<usize>,
+    /// Free-slip nodes on walls that are not axis-aligned.
+    pub rotated: Vec<RotatedNode>,
+    /// Per cell touching a rotated node: `(local x slot, local y slot, normal)` in the cell's
+    /// condensed dof order.
+    cell_rotations: HashMap<u32, Vec<(u16, u16, [f64; 2])>>,
     /// `(facet-velocity dof, node position)` of every `Velocity` dof, for re-evaluating `g`.
     prescribed: Vec<(usize, [f64; 2])>,
 }
+
+/// Largest angle between the free-slip facet normals at one node that is still one wall
+/// (a faceted curve); larger angles make a corner, where `ū = 0`.
+const CORNER_COS: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 impl BoundaryData {
     /// Resolves `bcs` on `mesh` for `spaces`.
     ///
     /// # Errors
-    /// Periodic sides that do not match the mesh, exterior facets on no side, or a `Velocity`
-    /// side without a velocity function.
+    /// A name that matches no facet tag (or only interior facets), `Periodic` on a tag whose
+    /// facets are not all periodic (or another condition on a fully periodic tag), boundary
+    /// facets without a condition, or a `Velocity` boundary without a velocity function.
     pub fn new(
         mesh: &Mesh,
         spaces: &StokesSpaces,
         bcs: &BoundaryConditions,
     ) -> Result<Self, StokesError> {
-        for side in Side::ALL {
-            let periodic_mesh = mesh.periodic[side.axis()];
-            let periodic_bc = bcs.condition(side) == WallCondition::Periodic;
-            if periodic_mesh && !periodic_bc {
-                return Err(StokesError::BoundaryMismatch {
-                    side,
-                    reason: "the mesh is periodic here; use WallCondition::Periodic",
+        let ntags = mesh.facet_tags.len();
+        // per tag: boundary facets that are exterior / periodic
+        let mut exterior = vec![0usize; ntags];
+        let mut periodic = vec![0usize; ntags];
+        for (f, facet) in mesh.facets.iter().enumerate() {
+            if let Some(t) = facet.tag {
+                if mesh.is_exterior(f) {
+                    exterior[t as usize] += 1;
+                } else if facet.partner.is_some() {
+                    periodic[t as usize] += 1;
+                }
+            }
+        }
+        let mut explicit: Vec<Option<WallCondition>> = vec![None; ntags];
+        for (name, cond) in &bcs.by_name {
+            let Some(t) = mesh.facet_tag_index(name) else {
+                return Err(StokesError::UnknownBoundary {
+                    name: name.clone(),
+                    known: known_boundaries(mesh),
+                });
+            };
+            let mismatch = |reason: &str| StokesError::BoundaryMismatch {
+                boundary: name.clone(),
+                reason: reason.to_string(),
+            };
+            match (*cond, exterior[t], periodic[t]) {
+                (_, 0, 0) => return Err(mismatch("its facets are all inside the domain")),
+                (WallCondition::Periodic, e, _) if e > 0 => {
+                    return Err(mismatch("the mesh is not periodic there"))
+                }
+                (c, 0, _) if c != WallCondition::Periodic => {
+                    return Err(mismatch("the mesh is periodic there"))
+                }
+                _ => {}
+            }
+            if *cond == WallCondition::Velocity && bcs.velocity.is_none() {
+                return Err(StokesError::MissingBoundaryVelocity {
+                    boundary: name.clone(),
                 });
             }
-            if periodic_bc && !periodic_mesh {
-                return Err(StokesError::BoundaryMismatch {
-                    side,
-                    reason: "WallCondition::Periodic on a side where the mesh is not periodic",
-                });
+            explicit[t] = Some(*cond);
+        }
+        if bcs.default == Some(WallCondition::Velocity) && bcs.velocity.is_none() {
+            return Err(StokesError::MissingBoundaryVelocity {
+                boundary: "(default)".into(),
+            });
+        }
+        let condition_of = |f: usize| -> Option<WallCondition> {
+            match mesh.facets[f].tag {
+                Some(t) => explicit[t as usize].or(bcs.default),
+                None => bcs.default,
             }
-            if bcs.condition(side) == WallCondition::Velocity && bcs.velocity.is_none() {
-                return Err(StokesError::MissingBoundaryVelocity { side });
+        };
+        let mut missing: Vec<String> = Vec::new();
+        for f in 0..mesh.facets.len() {
+            if mesh.is_exterior(f) && condition_of(f).is_none() {
+                let name = mesh
+                    .facet_tag(f)
+                    .map(|t| format!("`{}`", t.name))
+                    .unwrap_or_else(|| "untagged facets".to_string());
+                if !missing.contains(&name) {
+                    missing.push(name);
+                }
             }
+        }
+        if !missing.is_empty() {
+            return Err(StokesError::MissingCondition {
+                boundaries: missing.join(", "),
+            });
         }
         let trace = &spaces.facet_velocity;
         let k = spaces.degree;
         let nd = trace.num_dofs;
-        // per scalar trace dof: full condition (value) and strong normal components
+        // per scalar trace dof: full condition (value), and the free-slip facet normals
         let mut full: Vec<Option<(bool, [f64; 2])>> = vec![None; nd];
-        let mut normal = vec![[false; 2]; nd];
+        let mut slip: HashMap<usize, SlipNormals> = HashMap::new();
         let mut free_slip_facets = vec![false; mesh.facets.len()];
         let mut natural = false;
         for f in 0..mesh.facets.len() {
             if !mesh.is_exterior(f) {
                 continue;
             }
-            let side = mesh.facets[f]
-                .boundary
-                .ok_or(StokesError::UntaggedBoundaryFacet { facet: f })?;
-            let cond = bcs.condition(side);
-            let [a, b] = mesh.facets[f].vertices;
+            let cond = condition_of(f).expect("checked above");
+            let facet = &mesh.facets[f];
+            let [a, b] = facet.vertices;
             let (pa, pb) = (mesh.vertices[a as usize], mesh.vertices[b as usize]);
+            let (c, j) = (facet.cells[0] as usize, facet.local[0] as usize);
+            let fg = mesh.facet_geometry(c)[j];
             for (r, &d) in trace.facet_dofs(f).iter().enumerate() {
                 let t = r as f64 / k as f64;
                 let x = [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])];
@@ -181,37 +276,74 @@ impl BoundaryData {
                 match cond {
                     WallCondition::NoSlip => full[d] = Some((false, x)),
                     WallCondition::Velocity => full[d] = Some((true, x)),
-                    WallCondition::FreeSlip => normal[d][side.axis()] = true,
+                    WallCondition::FreeSlip => slip.entry(d).or_default().add(fg.normal, fg.length),
                     WallCondition::FreeSlipPenalty => free_slip_facets[f] = true,
                     WallCondition::TractionFree => natural = true,
                     WallCondition::Periodic => {
-                        unreachable!("periodic sides have no exterior facets")
+                        unreachable!("periodic facets are not exterior")
                     }
                 }
             }
         }
         let mut constraints = Constraints::none(spaces.num_condensed_dofs());
         let mut prescribed = Vec::new();
+        let mut rotated = Vec::new();
+        let mut slip_dofs: Vec<(&usize, &SlipNormals)> = slip.iter().collect();
+        slip_dofs.sort_unstable_by_key(|(d, _)| **d);
         for d in 0..nd {
-            match full[d] {
-                Some((is_velocity, x)) => {
-                    let g = match (is_velocity, &bcs.velocity) {
-                        (true, Some(g)) => g(x),
-                        _ => [0.0, 0.0],
-                    };
-                    if is_velocity {
-                        prescribed.push((d, x));
-                    }
-                    for (comp, value) in g.iter().enumerate() {
-                        constraints.fix(spaces.velocity_dof(d, comp), *value);
+            if let Some((is_velocity, x)) = full[d] {
+                let g = match (is_velocity, &bcs.velocity) {
+                    (true, Some(g)) => g(x),
+                    _ => [0.0, 0.0],
+                };
+                if is_velocity {
+                    prescribed.push((d, x));
+                }
+                for (comp, value) in g.iter().enumerate() {
+                    constraints.fix(spaces.velocity_dof(d, comp), *value);
+                }
+            }
+        }
+        for (&d, normals) in slip_dofs {
+            if full[d].is_some() {
+                continue;
+            }
+            match normals.resolve() {
+                SlipFrame::Corner => {
+                    constraints.fix(spaces.velocity_dof(d, 0), 0.0);
+                    constraints.fix(spaces.velocity_dof(d, 1), 0.0);
+                }
+                SlipFrame::Axis(axis) => constraints.fix(spaces.velocity_dof(d, axis), 0.0),
+                SlipFrame::Rotated(normal) => {
+                    constraints.fix(spaces.velocity_dof(d, 0), 0.0);
+                    rotated.push(RotatedNode {
+                        x_dof: spaces.velocity_dof(d, 0) as u32,
+                        y_dof: spaces.velocity_dof(d, 1) as u32,
+                        normal,
+                    });
+                }
+            }
+        }
+        let mut cell_rotations = HashMap::new();
+        if !rotated.is_empty() {
+            let by_x: HashMap<u32, usize> = rotated
+                .iter()
+                .enumerate()
+                .map(|(i, r)| (r.x_dof, i))
+                .collect();
+            let nf = spaces.condensed_local_dim();
+            let dofs = spaces.condensed_cell_dofs(mesh);
+            for (c, cd) in dofs.chunks_exact(nf).enumerate() {
+                let mut list = Vec::new();
+                for (ix, d) in cd.iter().enumerate() {
+                    if let Some(&i) = by_x.get(d) {
+                        let r = rotated[i];
+                        let iy = cd.iter().position(|&e| e == r.y_dof).expect("pair in cell");
+                        list.push((ix as u16, iy as u16, r.normal));
                     }
                 }
-                None => {
-                    for comp in 0..2 {
-                        if normal[d][comp] {
-                            constraints.fix(spaces.velocity_dof(d, comp), 0.0);
-                        }
-                    }
+                if !list.is_empty() {
+                    cell_rotations.insert(c as u32, list);
                 }
             }
         }
@@ -228,6 +360,8 @@ impl BoundaryData {
             constraints,
             free_slip_facets,
             pinned_pressure,
+            rotated,
+            cell_rotations,
             prescribed,
         })
     }
@@ -238,6 +372,119 @@ impl BoundaryData {
             let v = g(x);
             self.constraints.value[spaces.velocity_dof(d, 0)] = v[0];
             self.constraints.value[spaces.velocity_dof(d, 1)] = v[1];
+        }
+    }
+
+    /// Turns the condensed matrix `s` (`nf × nf`, row-major) of cell `c` to the wall frames of
+    /// its rotated nodes: `Qᵀ S Q`.
+    pub fn rotate_cell_matrix(&self, c: usize, nf: usize, s: &mut [f64]) {
+        let Some(list) = self.cell_rotations.get(&(c as u32)) else {
+            return;
+        };
+        for &(ix, iy, n) in list {
+            let (ix, iy) = (ix as usize, iy as usize);
+            for r in 0..nf {
+                let (a, b) = (s[r * nf + ix], s[r * nf + iy]);
+                s[r * nf + ix] = n[0] * a + n[1] * b;
+                s[r * nf + iy] = -n[1] * a + n[0] * b;
+            }
+            for col in 0..nf {
+                let (a, b) = (s[ix * nf + col], s[iy * nf + col]);
+                s[ix * nf + col] = n[0] * a + n[1] * b;
+                s[iy * nf + col] = -n[1] * a + n[0] * b;
+            }
+        }
+    }
+
+    /// Turns the condensed load `r` of cell `c` to the wall frames of its rotated nodes: `Qᵀ r`.
+    pub fn rotate_cell_load(&self, c: usize, r: &mut [f64]) {
+        let Some(list) = self.cell_rotations.get(&(c as u32)) else {
+            return;
+        };
+        for &(ix, iy, n) in list {
+            let (ix, iy) = (ix as usize, iy as usize);
+            let (a, b) = (r[ix], r[iy]);
+            r[ix] = n[0] * a + n[1] * b;
+            r[iy] = -n[1] * a + n[0] * b;
+        }
+    }
+
+    /// Turns the rotated nodes of a condensed solution back to Cartesian components: `Q x`.
+    pub fn rotate_back(&self, x: &mut [f64]) {
+        for r in &self.rotated {
+            let (a, b) = (x[r.x_dof as usize], x[r.y_dof as usize]);
+            let n = r.normal;
+            x[r.x_dof as usize] = n[0] * a - n[1] * b;
+            x[r.y_dof as usize] = n[1] * a + n[0] * b;
+        }
+    }
+}
+
+/// The tag names of `mesh`'s boundary facets, for messages.
+fn known_boundaries(mesh: &Mesh) -> String {
+    let mut names: Vec<&str> = Vec::new();
+    for (f, facet) in mesh.facets.iter().enumerate() {
+        if let Some(t) = facet.tag {
+            let name = mesh.facet_tags[t as usize].name.as_str();
+            if facet.cells[1] == u32::MAX && !names.contains(&name) && mesh.is_exterior(f) {
+                names.push(name);
+            }
+        }
+    }
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names
+            .iter()
+            .map(|n| format!("`{n}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// The free-slip facet normals met at one facet-velocity node.
+#[derive(Default)]
+struct SlipNormals {
+    sum: [f64; 2],
+    first: Option<[f64; 2]>,
+    min_cos: f64,
+    count: usize,
+}
+
+enum SlipFrame {
+    /// Fix both components (a corner).
+    Corner,
+    /// Fix this Cartesian component (an axis-aligned wall).
+    Axis(usize),
+    /// Fix the normal component in this wall frame.
+    Rotated([f64; 2]),
+}
+
+impl SlipNormals {
+    fn add(&mut self, n: [f64; 2], length: f64) {
+        if self.count == 0 {
+            self.min_cos = 1.0;
+        }
+        match self.first {
+            None => self.first = Some(n),
+            Some(m) => self.min_cos = self.min_cos.min(n[0] * m[0] + n[1] * m[1]),
+        }
+        self.sum = [self.sum[0] + length * n[0], self.sum[1] + length * n[1]];
+        self.count += 1;
+    }
+
+    fn resolve(&self) -> SlipFrame {
+        if self.min_cos < CORNER_COS {
+            return SlipFrame::Corner;
+        }
+        let len = self.sum[0].hypot(self.sum[1]);
+        let n = [self.sum[0] / len, self.sum[1] / len];
+        if n[1].abs() <= 1e-12 {
+            SlipFrame::Axis(0)
+        } else if n[0].abs() <= 1e-12 {
+            SlipFrame::Axis(1)
+        } else {
+            SlipFrame::Rotated(n)
         }
     }
 }
@@ -264,7 +511,7 @@ mod tests {
         assert_eq!(bd.pinned_pressure, Some(spaces.pressure_dof(0)));
         // free slip everywhere: one component per boundary node, both at the 4 corners
         let fs = BoundaryConditions {
-            sides: [WallCondition::FreeSlip; 4],
+            default: Some(WallCondition::FreeSlip),
             ..BoundaryConditions::no_slip()
         };
         let bd = BoundaryData::new(&mesh, &spaces, &fs).unwrap();
@@ -282,7 +529,24 @@ mod tests {
         )
         .unwrap();
         let sp = StokesSpaces::new(&per, 1, TraceKind::Continuous).unwrap();
-        assert!(BoundaryData::new(&per, &sp, &BoundaryConditions::no_slip()).is_err());
+        // the default applies to the exterior facets only; an explicit condition on a periodic
+        // side is a mismatch, and so is a name that is no tag
+        assert!(BoundaryData::new(&per, &sp, &BoundaryConditions::no_slip()).is_ok());
+        let explicit = BoundaryConditions::no_slip().with_side(Side::Left, WallCondition::NoSlip);
+        assert!(matches!(
+            BoundaryData::new(&per, &sp, &explicit),
+            Err(StokesError::BoundaryMismatch { .. })
+        ));
+        let unknown = BoundaryConditions::no_slip().with("wall", WallCondition::NoSlip);
+        assert!(matches!(
+            BoundaryData::new(&per, &sp, &unknown),
+            Err(StokesError::UnknownBoundary { .. })
+        ));
+        let missing = BoundaryConditions::none().with_side(Side::Top, WallCondition::NoSlip);
+        assert!(matches!(
+            BoundaryData::new(&per, &sp, &missing),
+            Err(StokesError::MissingCondition { .. })
+        ));
         let ok = BoundaryConditions::no_slip()
             .with_side(Side::Left, WallCondition::Periodic)
             .with_side(Side::Right, WallCondition::Periodic);
@@ -290,7 +554,7 @@ mod tests {
         let missing = BoundaryConditions::no_slip().with_side(Side::Left, WallCondition::Velocity);
         assert!(matches!(
             BoundaryData::new(&mesh, &spaces, &missing),
-            Err(StokesError::MissingBoundaryVelocity { side: Side::Left })
+            Err(StokesError::MissingBoundaryVelocity { boundary }) if boundary == "left"
         ));
     }
 }

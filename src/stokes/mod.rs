@@ -59,7 +59,7 @@ pub use spaces::StokesSpaces;
 
 use crate::fem::{DgField, TraceKind};
 use crate::linalg::LinalgError;
-use crate::mesh::{Mesh, MeshError, Side};
+use crate::mesh::{Mesh, MeshError};
 
 /// Parameters of the discretisation (docs/method.md#stokes-weak-form, method.md#stokes-boundary-conditions).
 #[derive(Clone, Debug)]
@@ -189,25 +189,33 @@ pub enum StokesError {
         /// Given mesh summary.
         found: String,
     },
-    /// The boundary conditions do not match the mesh (periodicity).
-    #[error("boundary condition on side {side:?}: {reason}")]
+    /// A boundary condition that does not fit the mesh (periodicity, interior tag).
+    #[error("boundary `{boundary}`: {reason}")]
     BoundaryMismatch {
-        /// The side.
-        side: Side,
+        /// The tag name.
+        boundary: String,
         /// What is wrong.
-        reason: &'static str,
+        reason: String,
     },
-    /// An exterior facet that lies on no side of the bounding box.
-    #[error("exterior facet {facet} lies on no side of the bounding box; cannot assign a boundary condition")]
-    UntaggedBoundaryFacet {
-        /// Facet index.
-        facet: usize,
+    /// A condition for a name that is no facet tag of the mesh.
+    #[error("boundary `{name}` is not a facet tag of the mesh (its boundary tags: {known})")]
+    UnknownBoundary {
+        /// The name given.
+        name: String,
+        /// The mesh's boundary tag names.
+        known: String,
     },
-    /// A prescribed-velocity side without a velocity function.
-    #[error("side {side:?} has a prescribed velocity but no velocity function was given")]
+    /// Boundary facets without a condition.
+    #[error("no boundary condition for {boundaries}")]
+    MissingCondition {
+        /// The tags (or "untagged facets") concerned.
+        boundaries: String,
+    },
+    /// A prescribed-velocity boundary without a velocity function.
+    #[error("boundary `{boundary}` has a prescribed velocity but no velocity function was given")]
     MissingBoundaryVelocity {
-        /// The side.
-        side: Side,
+        /// The tag name.
+        boundary: String,
     },
     /// The local saddle-point block `A_S,K` of a cell could not be factorised (e.g. `μ ≤ 0`).
     #[error("local Stokes block of cell {cell} is singular: {source}")]

@@ -531,6 +531,8 @@ impl StokesSolver {
             });
         }
 
+        // free-slip nodes of inclined walls were solved in their wall frames
+        self.boundary.rotate_back(&mut x);
         let start = Instant::now();
         let (mut velocity, mut pressure) = self.spaces.zero_fields(mesh);
         back_substitute_cells(
