@@ -1,7 +1,7 @@
 //! The Gmsh MSH 4.1 reader (`src/mesh/gmsh.rs`): hand-written ASCII files, the same content
 //! in binary (both byte orders, written by `tests/support/msh_writer.rs`), files written by
-//! Gmsh 4.8.4 (`tests/data/gmsh/`, with their `.geo`), every refusal, truncated and garbled
-//! files, and a round trip of a structured pmflow mesh.
+//! Gmsh 4.8.4 (`tests/data/gmsh/` and `cases/meshes/`, with their `.geo`), every refusal,
+//! truncated and garbled files, and a round trip of a structured pmflow mesh.
 
 #[path = "support/msh_writer.rs"]
 mod msh_writer;
@@ -285,6 +285,237 @@ fn files_written_by_gmsh() {
     let edges = edge_connectivity(&h.cells).unwrap();
     let boundary = (0..edges.len()).filter(|&e| edges.is_boundary(e)).count();
     assert_eq!(boundary, h.facets.len());
+}
+
+/// A mesh written by Gmsh, read with `read_msh` (`tests/data/gmsh/` or, with a `/`, from the
+/// repository root).
+fn gmsh_file(name: &str) -> GmshMesh {
+    let path = if name.contains('/') {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(name)
+    } else {
+        fixture(name)
+    };
+    read_msh(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The physical groups `(dim, name)`, sorted.
+fn groups(m: &GmshMesh) -> Vec<(usize, String)> {
+    let mut g: Vec<(usize, String)> = m
+        .physical_names
+        .iter()
+        .map(|p| (p.dim, p.name.clone()))
+        .collect();
+    g.sort();
+    g
+}
+
+fn expect_groups(m: &GmshMesh, curves: &[&str], surfaces: &[&str]) {
+    let mut want: Vec<(usize, String)> = curves
+        .iter()
+        .map(|n| (1, n.to_string()))
+        .chain(surfaces.iter().map(|n| (2, n.to_string())))
+        .collect();
+    want.sort();
+    assert_eq!(groups(m), want);
+}
+
+fn tag_of(m: &GmshMesh, dim: usize, name: &str) -> i32 {
+    m.physical_names
+        .iter()
+        .find(|p| p.dim == dim && p.name == name)
+        .unwrap_or_else(|| panic!("no group {name}"))
+        .tag
+}
+
+/// The vertices of the facets of physical curve `name`, sorted.
+fn vertices_of(m: &GmshMesh, name: &str) -> Vec<u32> {
+    let t = tag_of(m, 1, name);
+    let mut v: Vec<u32> = m
+        .facets
+        .iter()
+        .zip(&m.facet_tags)
+        .filter(|(_, &g)| g == t)
+        .flat_map(|(f, _)| *f)
+        .collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// Area, orientation and the region tag of every cell: all in the surface `fluid`.
+fn check_cells(m: &GmshMesh, area: f64, tol: f64) {
+    assert_eq!(m.dim, 2);
+    assert!((0..m.cells.len()).all(|c| signed_area(m, c) > 0.0));
+    let total: f64 = (0..m.cells.len()).map(|c| signed_area(m, c)).sum();
+    assert!((total - area).abs() < tol, "area {total}, expected {area}");
+    let fluid = tag_of(m, 2, "fluid");
+    assert!(m.cell_tags.iter().all(|&t| t == fluid));
+}
+
+/// Successive refinements: about four times the triangles each time.
+fn check_refinement(counts: &[usize]) {
+    for w in counts.windows(2) {
+        let r = w[1] as f64 / w[0] as f64;
+        assert!((3.0..=5.0).contains(&r), "triangles {counts:?}: ratio {r}");
+    }
+}
+
+/// The periodic links of curves, each checked: non-empty, translation `shift` in its affine
+/// map and in the coordinates of every node pair, and every node of the slave curve paired.
+fn check_curve_links(m: &GmshMesh, expected: &[(&str, &str, [f64; 2])]) {
+    let curves: Vec<_> = m.periodic.iter().filter(|l| l.dim == 1).collect();
+    assert_eq!(curves.len(), expected.len());
+    for &(slave, master, shift) in expected {
+        // the link whose slave nodes all lie on the physical curve `slave` (found by its
+        // nodes, not by entity tags, which the reader does not keep for curves; `any` would
+        // not do: a corner is on two sides)
+        let on_slave = vertices_of(m, slave);
+        let on_master = vertices_of(m, master);
+        let link = curves
+            .iter()
+            .find(|l| {
+                l.nodes
+                    .iter()
+                    .all(|p| on_slave.binary_search(&p[0]).is_ok())
+            })
+            .unwrap_or_else(|| panic!("no link for {slave}"));
+        assert!(!link.nodes.is_empty());
+        let t = link.affine.expect("affine map");
+        assert_eq!([t[3], t[7], t[11]], [shift[0], shift[1], 0.0]);
+        for &[s, ma] in &link.nodes {
+            let (p, q) = (m.points[s as usize], m.points[ma as usize]);
+            assert!(
+                (p[0] - q[0] - shift[0]).abs() < 1e-9 && (p[1] - q[1] - shift[1]).abs() < 1e-9,
+                "{slave} {p:?} / {master} {q:?}"
+            );
+            assert!(on_master.binary_search(&ma).is_ok());
+        }
+        let mut paired: Vec<u32> = link.nodes.iter().map(|p| p[0]).collect();
+        paired.sort();
+        assert_eq!(paired, on_slave, "{slave}: every node paired");
+    }
+}
+
+/// `pulse_periodic.geo`, h = 1/8, 1/16, 1/32: the unit square periodic in x and in y.
+#[test]
+fn pulse_periodic_meshes() {
+    let mut counts = Vec::new();
+    for i in 1..=3 {
+        let m = gmsh_file(&format!("pulse_periodic_{i}.msh"));
+        expect_groups(&m, &["bottom", "left", "right", "top"], &["fluid"]);
+        check_cells(&m, 1.0, 1e-12);
+        let n = 8 << (i - 1); // segments per side
+        for side in ["bottom", "left", "right", "top"] {
+            assert_eq!(vertices_of(&m, side).len(), n + 1, "{side}, mesh {i}");
+        }
+        // two curve links (right → left, top → bottom) and three corner links
+        check_curve_links(
+            &m,
+            &[("right", "left", [1.0, 0.0]), ("top", "bottom", [0.0, 1.0])],
+        );
+        assert_eq!(m.periodic.iter().filter(|l| l.dim == 0).count(), 3);
+        counts.push(m.cells.len());
+    }
+    assert_eq!(counts, [162, 620, 2398]);
+    check_refinement(&counts);
+}
+
+/// `square_unstructured.geo`, h = 1/4 … 1/32: one physical curve for the four sides.
+#[test]
+fn square_unstructured_meshes() {
+    let mut counts = Vec::new();
+    for i in 1..=4 {
+        let m = gmsh_file(&format!("square_unstructured_{i}.msh"));
+        expect_groups(&m, &["wall"], &["fluid"]);
+        check_cells(&m, 1.0, 1e-12);
+        assert!(m.periodic.is_empty());
+        let n = 4 << (i - 1);
+        assert_eq!(m.facets.len(), 4 * n);
+        // the wall is the whole boundary: every edge of a single triangle is a facet
+        let edges = edge_connectivity(&m.cells).unwrap();
+        let boundary = (0..edges.len()).filter(|&e| edges.is_boundary(e)).count();
+        assert_eq!(boundary, m.facets.len());
+        for f in &m.facets {
+            let [p, q] = f.map(|v| m.points[v as usize]);
+            let on = |a: usize, x: f64| p[a] == x && q[a] == x;
+            assert!(
+                on(0, 0.0) || on(0, 1.0) || on(1, 0.0) || on(1, 1.0),
+                "{p:?} {q:?}"
+            );
+        }
+        counts.push(m.cells.len());
+    }
+    assert_eq!(counts, [42, 162, 614, 2400]);
+    check_refinement(&counts);
+}
+
+/// `inclined_channel.geo`: the half channel [0,2] × [0,0.5] rotated by 30°; rotated back, each
+/// side's facets lie on their side.
+#[test]
+fn inclined_channel_mesh() {
+    let m = gmsh_file("inclined_channel.msh");
+    expect_groups(&m, &["axis", "inlet", "outlet", "wall"], &["fluid"]);
+    check_cells(&m, 1.0, 1e-12);
+    assert!(m.periodic.is_empty());
+    assert_eq!(m.cells.len(), 166);
+    let (s, c) = (std::f64::consts::PI / 6.0).sin_cos();
+    let back = |p: [f64; 3]| [c * p[0] + s * p[1], -s * p[0] + c * p[1]];
+    for (side, axis, value, count) in [
+        ("axis", 1, 0.0, 16),
+        ("wall", 1, 0.5, 16),
+        ("inlet", 0, 0.0, 4),
+        ("outlet", 0, 2.0, 4),
+    ] {
+        let t = tag_of(&m, 1, side);
+        let facets: Vec<_> = m
+            .facets
+            .iter()
+            .zip(&m.facet_tags)
+            .filter(|(_, &g)| g == t)
+            .collect();
+        assert_eq!(facets.len(), count, "{side}");
+        for (f, _) in facets {
+            for v in f {
+                let u = back(m.points[*v as usize]);
+                assert!((u[axis] - value).abs() < 1e-12, "{side}: {u:?}");
+            }
+        }
+    }
+}
+
+/// `cases/meshes/rt_obstacle.geo`: the tank [0,1] × [0,4], periodic in x, with a cylinder of
+/// diameter 0.3 at (0.5, 1.2), finer on the cylinder.
+#[test]
+fn rt_obstacle_mesh() {
+    let m = gmsh_file("cases/meshes/rt_obstacle.msh");
+    expect_groups(
+        &m,
+        &["bottom", "cylinder", "left", "right", "top"],
+        &["fluid"],
+    );
+    let r = 0.15;
+    // the 64 segments of the cylinder: the hole is a 64-gon inscribed in the circle
+    let hole = 0.5 * 64.0 * r * r * (2.0 * std::f64::consts::PI / 64.0).sin();
+    check_cells(&m, 4.0 - hole, 1e-9);
+    assert_eq!(m.cells.len(), 7594);
+    assert!((6000..=12000).contains(&m.cells.len()));
+    check_curve_links(&m, &[("right", "left", [1.0, 0.0])]);
+    assert_eq!(m.periodic.iter().filter(|l| l.dim == 0).count(), 2);
+    let cylinder = vertices_of(&m, "cylinder");
+    assert_eq!(cylinder.len(), 64);
+    let mut shortest = f64::INFINITY;
+    for &v in &cylinder {
+        let p = m.points[v as usize];
+        assert!(((p[0] - 0.5).hypot(p[1] - 1.2) - r).abs() < 1e-12, "{p:?}");
+    }
+    for f in &m.facets {
+        let [p, q] = f.map(|v| m.points[v as usize]);
+        shortest = shortest.min((p[0] - q[0]).hypot(p[1] - q[1]));
+    }
+    // about hc = 0.015 on the cylinder, hb = 0.04 on the sides
+    assert!((0.012..0.016).contains(&shortest), "{shortest}");
+    assert_eq!(vertices_of(&m, "left").len(), 101);
+    assert_eq!(vertices_of(&m, "bottom").len(), 26);
 }
 
 /// Node tags: blocks in reverse order (tags still dense) and sparse tags must give the same
