@@ -705,8 +705,9 @@ pub fn load_case(path: &Path, overrides: &[String]) -> Result<LoadedCase, Config
         reason: e.to_string(),
     })?;
     let mut config = parse_case(path, &text, overrides)?;
-    validate(path, &config)?;
+    // the file's cell count enters the validation (particle counts, memory)
     load_mesh_file(path, &mut config)?;
+    validate(path, &config)?;
     check_boundaries(path, &config)?;
     Ok(LoadedCase {
         config,

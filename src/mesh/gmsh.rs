@@ -245,7 +245,31 @@ impl GmshMesh {
     /// translations do not identify.
     pub fn to_mesh(&self) -> Result<super::Mesh, super::MeshError> {
         use super::{MeshData, MeshError, PeriodicTranslation, Tag};
-        let vertices: Vec<[f64; 2]> = self.points.iter().map(|p| [p[0], p[1]]).collect();
+        let mut vertices: Vec<[f64; 2]> = self.points.iter().map(|p| [p[0], p[1]]).collect();
+        // Gmsh places a periodic copy's nodes at the master's plus the translation only to
+        // about 1e-12; put them there exactly (in link order: masters before their copies), so
+        // that the two facets of a periodic pair have the same geometry to the last bit.
+        let scale0 = bounding_scale(&vertices);
+        for link in &self.periodic {
+            let Some(&[s0, m0]) = link.nodes.first() else {
+                continue;
+            };
+            let t = match &link.affine {
+                Some(m) => [m[3], m[7]],
+                None => {
+                    let (x, y) = (vertices[s0 as usize], vertices[m0 as usize]);
+                    [x[0] - y[0], x[1] - y[1]]
+                }
+            };
+            for &[s, m] in &link.nodes {
+                let y = vertices[m as usize];
+                let snapped = [y[0] + t[0], y[1] + t[1]];
+                let x = vertices[s as usize];
+                if (x[0] - snapped[0]).hypot(x[1] - snapped[1]) <= 1e-9 * scale0 {
+                    vertices[s as usize] = snapped;
+                }
+            }
+        }
         let name_of = |dim: usize, tag: i32| {
             self.physical_names
                 .iter()

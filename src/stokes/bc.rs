@@ -335,11 +335,13 @@ impl BoundaryData {
             let dofs = spaces.condensed_cell_dofs(mesh);
             for (c, cd) in dofs.chunks_exact(nf).enumerate() {
                 let mut list = Vec::new();
+                // a node's components are adjacent, x then y (StokesSpaces::condensed_cell_dofs);
+                // a vertex node appears once per facet of the cell through it
                 for (ix, d) in cd.iter().enumerate() {
                     if let Some(&i) = by_x.get(d) {
                         let r = rotated[i];
-                        let iy = cd.iter().position(|&e| e == r.y_dof).expect("pair in cell");
-                        list.push((ix as u16, iy as u16, r.normal));
+                        debug_assert_eq!(cd[ix + 1], r.y_dof);
+                        list.push((ix as u16, (ix + 1) as u16, r.normal));
                     }
                 }
                 if !list.is_empty() {

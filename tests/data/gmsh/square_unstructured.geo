@@ -5,6 +5,7 @@
 //   gmsh -2 square_unstructured.geo -setnumber h 0.125   -format msh41 -o square_unstructured_2.msh
 //   gmsh -2 square_unstructured.geo -setnumber h 0.0625  -format msh41 -o square_unstructured_3.msh
 //   gmsh -2 square_unstructured.geo -setnumber h 0.03125 -format msh41 -o square_unstructured_4.msh
+//   gmsh -2 square_unstructured.geo -setnumber h 0.015625 -format msh41 -o square_unstructured_5.msh
 DefineConstant[ h = {0.25, Name "h"} ];
 Mesh.MshFileVersion = 4.1;
 Mesh.Algorithm = 6;
