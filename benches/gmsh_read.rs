@@ -1,7 +1,8 @@
 //! Speed of the Gmsh reader (`src/mesh/gmsh.rs`): writes a binary MSH 4.1 file of a
 //! 1000 × 500 grid split into 1 000 000 triangles (four physical boundary curves, a physical
 //! surface, a periodic curve pair) into `target/`, then times `read_msh` (best and all of a
-//! few reads) and `edge_connectivity` on the cells read. Targets: read ≤ 1 s, edges ≤ 2 s.
+//! few reads), `edge_connectivity` on the cells read, and `GmshMesh::to_mesh` (the whole pmflow
+//! mesh with tags and periodic pairs). Targets: read ≤ 1 s, edges and mesh ≤ 2 s each.
 //!
 //! `cargo bench --bench gmsh_read` (optionally `-- <repeats>`, default 3; `-- ascii` also
 //! times the same mesh written in ASCII, for information).
@@ -71,6 +72,21 @@ fn main() {
     let best = times.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
         "edge_connectivity: best {best:.3} s of {times:.3?} (target 2 s: {})",
+        if best <= 2.0 { "met" } else { "MISSED" }
+    );
+
+    // the pmflow mesh: connectivity, facet tags, regions, periodic identification, geometry
+    let mut times = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        let m = mesh.to_mesh().expect("to_mesh");
+        times.push(t.elapsed().as_secs_f64());
+        assert_eq!(m.num_cells(), mesh.cells.len());
+        assert!(!m.periodic_translations.is_empty());
+    }
+    let best = times.iter().copied().fold(f64::INFINITY, f64::min);
+    println!(
+        "GmshMesh::to_mesh (connectivity, tags, periodic pairs, geometry): best {best:.3} s of {times:.3?} (target 2 s: {})",
         if best <= 2.0 { "met" } else { "MISSED" }
     );
 
