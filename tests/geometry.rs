@@ -420,4 +420,26 @@ fn case_file_mesh_and_boundary_checks() {
     assert_eq!(code, 0, "{err}");
     let csv = std::fs::read_to_string(out.join("diagnostics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
+    // a resume refuses a mesh file that changed since the checkpoint, and changes nothing
+    let mut text = std::fs::read_to_string(local.join("tank.msh")).unwrap();
+    text.push_str("$Comments\nedited\n$EndComments\n");
+    std::fs::write(local.join("tank.msh"), text).unwrap();
+    let (code, err) = run(&[
+        "run",
+        p.to_str().unwrap(),
+        "--resume",
+        out.to_str().unwrap(),
+        "--set",
+        "time.t_end=0.004",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    one_line(&err);
+    assert!(
+        err.contains("mesh file") && err.contains("changed"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out.join("diagnostics.csv")).unwrap(),
+        csv
+    );
 }

@@ -196,6 +196,17 @@ fn trajectory_part(config: &CaseConfig) -> CaseConfig {
     c
 }
 
+/// FNV-1a digest (hex) of the case's mesh file, if it has one: a resume refuses a checkpoint
+/// whose mesh file has changed since.
+fn mesh_file_digest(config: &CaseConfig) -> Result<Option<String>, AppError> {
+    let Some(file) = &config.mesh.file else {
+        return Ok(None);
+    };
+    let bytes = std::fs::read(file)
+        .map_err(|e| AppError::Input(format!("mesh.file: cannot read {file}: {e}")))?;
+    Ok(Some(format!("{:016x}", super::checkpoint::fnv1a(&bytes))))
+}
+
 /// Dotted keys whose values differ between two cases (trajectory part only).
 fn differing_keys(a: &CaseConfig, b: &CaseConfig) -> Vec<String> {
     fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
@@ -301,6 +312,17 @@ fn check_resume(
             config.time.t_end
         )));
     }
+    if let (Some(now), Some(then)) = (
+        mesh_file_digest(config)?,
+        ck.meta.get("mesh_file_digest").and_then(|v| v.as_str()),
+    ) {
+        if now != then {
+            return Err(refuse(format!(
+                "its mesh file {} has changed since the checkpoint (digest {then}, now {now})",
+                config.mesh.file.as_deref().unwrap_or("")
+            )));
+        }
+    }
     output::check_diagnostics(&dir.join("diagnostics.csv"), columns, step).map_err(&refuse)?;
     for pvd in ["fields.pvd", "particles.pvd"] {
         let p = dir.join(pvd);
@@ -401,18 +423,23 @@ pub fn run<S: Simulation>(
         pb.reset_elapsed();
         pb
     });
+    let mesh_digest = mesh_file_digest(config)?;
     let write_checkpoint = |sim: &S, totals: &RunTotals| -> Result<(), AppError> {
         let mut blocks = totals.blocks(sim.time());
         blocks.extend(sim.state_blocks());
+        let mut meta = serde_json::json!({
+            "case": config.name,
+            "model": config.model,
+            "step": sim.steps_done(),
+            "time": sim.time(),
+            "version": env!("CARGO_PKG_VERSION"),
+        });
+        if let Some(d) = &mesh_digest {
+            meta["mesh_file_digest"] = d.clone().into();
+        }
         Checkpoint {
             case_hash: case_hash(config),
-            meta: serde_json::json!({
-                "case": config.name,
-                "model": config.model,
-                "step": sim.steps_done(),
-                "time": sim.time(),
-                "version": env!("CARGO_PKG_VERSION"),
-            }),
+            meta,
             blocks,
         }
         .write(&dir_path)
