@@ -3,6 +3,7 @@
 
 pub mod advect;
 pub mod locate;
+pub mod population;
 pub mod rng;
 pub mod seed;
 pub mod store;
@@ -12,5 +13,6 @@ pub use advect::{
     DgVelocity, VelocityField,
 };
 pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
+pub use population::{control_population, PopulationBounds, PopulationReport};
 pub use rng::Rng;
 pub use store::{Particles, PropertyId};
