@@ -1,0 +1,397 @@
+//! The per-cell kernels of the PDE-constrained projection (docs/method.md#static-condensation),
+//! as pure functions that write into caller buffers and allocate nothing (the scratch of
+//! [`condensed_cell`] is sized once per thread):
+//!
+//! * [`fixed_terms`]: the particle- and step-independent blocks of one local system,
+//!   `ζ ∫∇φ_i·∇φ_j + β ∮ φ_i φ_j`, `−β ∮ φ_i φ̄_r` and `β ∮ φ̄_r φ̄_s`;
+//! * [`condensed_cell`]: the local system `K = [[N + N_p, G], [Gᵀ, 0]]`, `C = [L; H]` of one
+//!   cell from its particles, the fixed blocks, the weight and the flux, and its static
+//!   condensation ([`condense_local`]): the cell's part of the condensed facet matrix and
+//!   right-hand sides, and the records `Y = K⁻¹ C`, `z = K⁻¹ [Q_p; R]` of the back substitution.
+//!
+//! The loops over cells that call them are in `assemble.rs`.
+
+use crate::fem::{CellTables, DgField, FacetTables, LagrangeTriangle, MAX_BASIS};
+use crate::mesh::{CellGeometry, FacetGeometry, Mesh};
+use crate::projection::{particle_contributions, ParticleView, ProjectionError, UNISOLVENCE_TOL};
+
+/// The tabulations every cell kernel reads: the cell basis `P_k`, its cell rule (degree `3k`)
+/// and its facet rule with the facet basis (degree `3k + 1`).
+#[derive(Clone, Copy)]
+pub(crate) struct KernelTables<'a> {
+    /// Cell basis `P_k`.
+    pub basis: &'a LagrangeTriangle,
+    /// Cell quadrature tables of the basis.
+    pub cell: &'a CellTables,
+    /// Facet quadrature tables of the basis and the facet basis `DGT P_k`.
+    pub facet: &'a FacetTables,
+}
+
+/// Everything [`condensed_cell`] reads about one cell.
+#[derive(Clone, Copy)]
+pub(crate) struct CellData<'a> {
+    /// The mesh (geometry of the cell).
+    pub mesh: &'a Mesh,
+    /// Cell index `c`.
+    pub index: usize,
+    /// The particles, grouped by cell (those of `c` enter the kernel).
+    pub particles: &'a ParticleView<'a>,
+    /// The cell's [`fixed_terms`] (`n² + n n_F + n_F²`).
+    pub fixed: &'a [f64],
+    /// `∫_K φ_i` (`n`): the constraint row `G` when the cell weight is 1.
+    pub unit_weights: &'a [f64],
+    /// `(a·n) w̄` at the facet points (`3 × n_q`, facet-major).
+    pub flux: &'a [f64],
+    /// `∫_K ψ*` per component: the old state `R` of the conservation law.
+    pub old_integrals: &'a [f64],
+}
+
+/// Scalar parameters of [`condensed_cell`] (the same for every cell of one projection).
+#[derive(Clone, Copy)]
+pub(crate) struct KernelParameters<'a> {
+    /// Time step `Δt`.
+    pub dt: f64,
+    /// Weight `w` of the state equation's cell term, `None` = 1.
+    pub cell_weight: Option<(&'a LagrangeTriangle, &'a DgField)>,
+}
+
+/// What [`condensed_cell`] writes for one cell (`n = dim P_k`, `n_F` facet dofs of the cell,
+/// `dim` components), all row-major and overwritten.
+pub(crate) struct CondensedCell<'a> {
+    /// `B − Cᵀ K⁻¹ C` (`n_F × n_F`): the cell's part of the condensed facet matrix.
+    pub matrix: &'a mut [f64],
+    /// `−Cᵀ K⁻¹ [Q_p; R]` (`n_F × dim`): its part of the condensed right-hand sides.
+    pub rhs: &'a mut [f64],
+    /// `Y = K⁻¹ C` (`(n + 1) × n_F`), kept for the back substitution.
+    pub y: &'a mut [f64],
+    /// `z = K⁻¹ [Q_p; R]` (`(n + 1) × dim`), kept for the back substitution.
+    pub z: &'a mut [f64],
+}
+
+/// Per-thread scratch of [`condensed_cell`].
+#[derive(Default)]
+pub(crate) struct Scratch {
+    a: Vec<f64>,
+    g: Vec<f64>,
+    c: Vec<f64>,
+}
+
+/// The particle- and step-independent blocks of the local system of one cell into `out`
+/// (overwritten): `ζ ∫∇φ_i·∇φ_j + β ∮ φ_i φ_j` (`n × n`), then `−β ∮ φ_i φ̄_r` (`n × n_F`), then
+/// `β ∮ φ̄_r φ̄_s` (`n_F × n_F`). Allocates nothing.
+pub(crate) fn fixed_terms(
+    tables: &KernelTables,
+    geo: &CellGeometry,
+    facets: &[FacetGeometry; 3],
+    (beta, zeta): (f64, f64),
+    out: &mut [f64],
+) {
+    let (ct, ft) = (tables.cell, tables.facet);
+    let n = tables.basis.dim();
+    let m = tables.basis.degree + 1;
+    let nfd = 3 * m;
+    let nq = ft.num_points();
+    assert_eq!(out.len(), n * n + n * nfd + nfd * nfd);
+    out.iter_mut().for_each(|v| *v = 0.0);
+    let (a, rest) = out.split_at_mut(n * n);
+    let (cm, b) = rest.split_at_mut(n * nfd);
+    if zeta != 0.0 {
+        for q in 0..ct.num_points() {
+            let dphi = &ct.dphi[q * n..(q + 1) * n];
+            let mut grad = [[0.0; 2]; MAX_BASIS];
+            for i in 0..n {
+                grad[i] = geo.push_gradient(dphi[i]);
+            }
+            let zw = zeta * ct.weight(q, geo);
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] += zw * (grad[i][0] * grad[j][0] + grad[i][1] * grad[j][1]);
+                }
+            }
+        }
+    }
+    for (j, fg) in facets.iter().enumerate() {
+        for q in 0..nq {
+            let w = beta * ft.weight(q, fg);
+            let phi = ft.cell_phi(j, fg, q);
+            let fphi = ft.facet_phi(q);
+            for i in 0..n {
+                for jj in 0..n {
+                    a[i * n + jj] += w * phi[i] * phi[jj];
+                }
+                for r in 0..m {
+                    cm[i * nfd + j * m + r] -= w * phi[i] * fphi[r];
+                }
+            }
+            for r in 0..m {
+                for rr in 0..m {
+                    b[(j * m + r) * nfd + j * m + rr] += w * fphi[r] * fphi[rr];
+                }
+            }
+        }
+    }
+}
+
+/// The local system of one cell and its static condensation (docs/method.md#static-condensation)
+/// into `out`: with `n = dim P_k`, `A = N + N_p` (the particle Gram matrix plus the fixed
+/// blocks), `G = ∫ w φ`, `C = [L; Δt H]` (`H = ∮ (a·n) w̄ φ̄`) and the right sides
+/// `[Q_p; R]` (`R = ∫ ψ*`), it writes `B − Cᵀ K⁻¹ C`, `−Cᵀ K⁻¹ [Q_p; R]`, `K⁻¹ C` and
+/// `K⁻¹ [Q_p; R]` ([`condense_local`]). Allocates nothing once `s` has grown.
+///
+/// # Errors
+/// [`ProjectionError::EmptyCell`] for a cell without particles,
+/// [`ProjectionError::NotUnisolvent`] for a singular local block.
+pub(crate) fn condensed_cell(
+    tables: &KernelTables,
+    cell: &CellData,
+    params: &KernelParameters,
+    s: &mut Scratch,
+    out: CondensedCell,
+) -> Result<(), ProjectionError> {
+    let (ct, ft, basis) = (tables.cell, tables.facet, tables.basis);
+    let (mesh, c) = (cell.mesh, cell.index);
+    let k = basis.degree;
+    let n = basis.dim();
+    let m = k + 1;
+    let nfd = 3 * m;
+    let nl = n + 1;
+    let nq = ft.num_points();
+    let dt = params.dt;
+    let CondensedCell {
+        matrix: sc,
+        rhs: sr,
+        y,
+        z,
+    } = out;
+    s.a.resize(n * n, 0.0);
+    s.g.resize(n, 0.0);
+    s.c.resize(nl * nfd, 0.0);
+    let mut qp = [0.0; MAX_BASIS * 2];
+    let found = particle_contributions(mesh, basis, cell.particles, c, &mut s.a, &mut qp);
+    // Fewer than dim P_k particles still give a nonsingular local system: the
+    // mass constraint, ζ∫∇ψ·∇ψ and the facet penalty β control the directions the
+    // particles miss (as in the reference, which only rejects empty cells); a
+    // singular block is reported by the local factorisation below.
+    if found == 0 {
+        return Err(ProjectionError::EmptyCell { cell: c });
+    }
+    let geo = mesh.cell_geometry(c);
+    // the particle-independent terms ζ ∫∇φ·∇φ, β-facet blocks
+    let (fa, rest) = cell.fixed.split_at(n * n);
+    let (fc, fb) = rest.split_at(n * nfd);
+    s.a.iter_mut().zip(fa).for_each(|(a, f)| *a += f);
+    s.c[..n * nfd].copy_from_slice(fc);
+    sc.copy_from_slice(fb);
+    // G = ∫ w φ (the constraint row times Δt, as the flux row Δt H and the old state ∫ ψ*)
+    match params.cell_weight {
+        None => s.g.copy_from_slice(cell.unit_weights),
+        Some((wb, wf)) => {
+            s.g.iter_mut().for_each(|v| *v = 0.0);
+            for q in 0..ct.num_points() {
+                let w = ct.weight(q, geo) * weight_at(wb, wf, c, ct, q);
+                let phi = ct.phi_at(q);
+                for i in 0..n {
+                    s.g[i] += w * phi[i];
+                }
+            }
+        }
+    }
+    // the flux row Δt ∮ (a·n) w̄ φ̄
+    let crow = &mut s.c[n * nfd..];
+    crow.iter_mut().for_each(|v| *v = 0.0);
+    let fgs = mesh.facet_geometry(c);
+    for j in 0..3 {
+        let fg = &fgs[j];
+        for q in 0..nq {
+            let w = ft.weight(q, fg);
+            let fphi = ft.facet_phi(q);
+            let fl = cell.flux[j * nq + q];
+            for r in 0..m {
+                crow[j * m + r] += dt * w * fl * fphi[r];
+            }
+        }
+    }
+    let singular = || ProjectionError::NotUnisolvent {
+        cell: c,
+        found,
+        degree: k,
+    };
+    let old = cell.old_integrals;
+    let (a, g, cm) = (&s.a[..], &s.g[..], &s.c[..]);
+    if (n, nfd) == (3, 6) {
+        condense_local::<3, 3, 6>((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
+    } else {
+        condense_any_degree((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
+    }
+    .map_err(|_| singular())?;
+    Ok(())
+}
+
+/// The scalar weight field `wf` (basis `wb`) at quadrature point `q` of `ct` in cell `c`: from
+/// the tabulated basis values when `wf` has the basis of the tables, else by evaluation.
+#[inline]
+pub(crate) fn weight_at(
+    wb: &LagrangeTriangle,
+    wf: &DgField,
+    c: usize,
+    ct: &CellTables,
+    q: usize,
+) -> f64 {
+    let phi = ct.phi_at(q);
+    // a Lagrange field with as many nodes as the tables' basis has that basis
+    if wf.components == 1 && wf.nodes_per_cell == phi.len() {
+        phi.iter().zip(wf.cell(c)).map(|(a, b)| a * b).sum()
+    } else {
+        let mut v = [0.0];
+        wf.eval_reference(wb, c, ct.rule.points[q], &mut v);
+        v[0]
+    }
+}
+
+/// Static condensation of one local system (`n = dim P_k`, `f` facet dofs):
+/// `K = [[A, g], [gᵀ, 0]]` (`a`: `A`, `n × n` SPD; `g`: the constraint column), `C` (`c`,
+/// `(n + 1) × f` row-major, last row the constraint row), right sides `[q; old]` (`q`:
+/// `n × dim`); writes `Y = K⁻¹ C` (`y`), `z = K⁻¹ [q; old]` (`z`), `sc −= Cᵀ Y` and
+/// `sr = −Cᵀ z`. By the Schur complement `S = gᵀ A⁻¹ g` of the constraint, so the constraint
+/// row of every solve holds to round-off (docs/method.md#conservation).
+///
+/// Work arrays hold `CAP ≥ n` entries; `N, F > 0` fix `(n, f)` at compile time (k = 1:
+/// loops unrolled), `N = F = 0` reads them from the arguments: the same code for every degree.
+///
+/// # Errors
+/// A pivot of `A` or `S` below the relative tolerance [`UNISOLVENCE_TOL`].
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn condense_local<const CAP: usize, const N: usize, const F: usize>(
+    (n, f): (usize, usize),
+    a: &[f64],
+    g: &[f64],
+    c: &[f64],
+    q: &[f64],
+    old: &[f64],
+    y: &mut [f64],
+    z: &mut [f64],
+    sc: &mut [f64],
+    sr: &mut [f64],
+) -> Result<(), ()> {
+    let (n, f) = if N == 0 { (n, f) } else { (N, F) };
+    assert!(n <= CAP, "local system larger than the work arrays");
+    let dim = old.len();
+    // A = L Lᵀ
+    let mut l = [[0.0f64; CAP]; CAP];
+    let scale = (0..n).map(|i| a[i * n + i].abs()).fold(0.0, f64::max);
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if !(d > UNISOLVENCE_TOL * scale) {
+            return Err(());
+        }
+        let d = d.sqrt();
+        l[j][j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / d;
+        }
+    }
+    let solve = |b: &mut [f64; CAP]| {
+        for i in 0..n {
+            let mut s = b[i];
+            for k in 0..i {
+                s -= l[i][k] * b[k];
+            }
+            b[i] = s / l[i][i];
+        }
+        for i in (0..n).rev() {
+            let mut s = b[i];
+            for k in i + 1..n {
+                s -= l[k][i] * b[k];
+            }
+            b[i] = s / l[i][i];
+        }
+    };
+    // W = A⁻¹ g, S = gᵀ W
+    let mut w = [0.0f64; CAP];
+    w[..n].copy_from_slice(&g[..n]);
+    solve(&mut w);
+    let schur: f64 = (0..n).map(|i| g[i] * w[i]).sum();
+    if !(schur > UNISOLVENCE_TOL * schur.abs()) {
+        return Err(());
+    }
+    // K⁻¹ [r; t] = [A⁻¹r − W y; y], y = (gᵀ A⁻¹ r − t) / S
+    let saddle = |r: &mut [f64; CAP], t: f64| -> f64 {
+        solve(r);
+        let mut v = -t;
+        for i in 0..n {
+            v += g[i] * r[i];
+        }
+        let yv = v / schur;
+        for i in 0..n {
+            r[i] -= w[i] * yv;
+        }
+        yv
+    };
+    for col in 0..f {
+        let mut r = [0.0f64; CAP];
+        for i in 0..n {
+            r[i] = c[i * f + col];
+        }
+        let yv = saddle(&mut r, c[n * f + col]);
+        for i in 0..n {
+            y[i * f + col] = r[i];
+        }
+        y[n * f + col] = yv;
+    }
+    for comp in 0..dim {
+        let mut r = [0.0f64; CAP];
+        for i in 0..n {
+            r[i] = q[i * dim + comp];
+        }
+        let yv = saddle(&mut r, old[comp]);
+        for i in 0..n {
+            z[i * dim + comp] = r[i];
+        }
+        z[n * dim + comp] = yv;
+    }
+    // B − Cᵀ Y and −Cᵀ z
+    for r in 0..f {
+        for col in 0..f {
+            let mut v = 0.0;
+            for i in 0..=n {
+                v += c[i * f + r] * y[i * f + col];
+            }
+            sc[r * f + col] -= v;
+        }
+        for comp in 0..dim {
+            let mut v = 0.0;
+            for i in 0..=n {
+                v += c[i * f + r] * z[i * dim + comp];
+            }
+            sr[r * dim + comp] = -v;
+        }
+    }
+    Ok(())
+}
+
+/// [`condense_local`] at run-time sizes, kept out of line so that the k = 1 cell kernel stays
+/// small (inlined into it, this copy made the density projection's assembly ≈ 10 % slower).
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn condense_any_degree(
+    sizes: (usize, usize),
+    a: &[f64],
+    g: &[f64],
+    c: &[f64],
+    q: &[f64],
+    old: &[f64],
+    y: &mut [f64],
+    z: &mut [f64],
+    sc: &mut [f64],
+    sr: &mut [f64],
+) -> Result<(), ()> {
+    condense_local::<MAX_BASIS, 0, 0>(sizes, a, g, c, q, old, y, z, sc, sr)
+}
