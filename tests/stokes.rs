@@ -7,11 +7,11 @@
 
 use pmflow::fem::{DgField, LagrangeTriangle, TraceKind};
 use pmflow::mesh::{rectangle, Diagonal, Mesh, Side};
-use pmflow::stokes::convergence::{
-    solve_manufactured, ManufacturedResult, ProblemConfig, ProblemKind,
-};
 use pmflow::stokes::diagnostics::{
     boundary_normal_leak, divergence_l2, normal_jump_max, pressure_l2_error, velocity_l2_error,
+};
+use pmflow::stokes::manufactured::{
+    solve_manufactured, ManufacturedProblem, ManufacturedResult, VariableCoefficients,
 };
 use pmflow::stokes::{
     constant_field, manufactured, BackwardEuler, BoundaryConditions, StokesCoefficients,
@@ -108,18 +108,19 @@ fn rates(results: &[ManufacturedResult], sizes: &[usize]) -> (f64, f64) {
     )
 }
 
-fn convergence_study(kind: ProblemKind, facet: TraceKind, sizes: &[usize]) {
-    let problem = ProblemConfig {
-        kind,
-        dt: 0.05,
-        gravity: [0.0, -1.0],
-    };
+/// The variable-coefficient problem of `cases/stokes_mms.toml` (its defaults `dt`, `gravity`).
+const VARIABLE: VariableCoefficients = VariableCoefficients {
+    dt: 0.05,
+    gravity: [0.0, -1.0],
+};
+
+fn convergence_study(kind: ManufacturedProblem, facet: TraceKind, sizes: &[usize]) {
     for k in 1..=3 {
         let mut results = Vec::new();
         for &n in sizes {
             let mesh = unit_square(n, Diagonal::Right);
             let params = StokesParameters::new(k).with_facet_velocity(facet);
-            let r = solve_manufactured(&mesh, params, kind, &problem).unwrap();
+            let r = solve_manufactured(&mesh, params, kind).unwrap();
             println!(
                 "{kind:?} {facet:?} k={k} n={n:3}: ‖u−u_h‖ {:.3e} ‖p−p_h‖ {:.3e} ‖∇·u_h‖ {:.1e} jump {:.1e} leak {:.1e} res {:.1e}",
                 r.u_l2_error, r.p_l2_error, r.div_u_l2, r.normal_jump_max, r.boundary_leak_max,
@@ -157,13 +158,17 @@ fn convergence_study(kind: ProblemKind, facet: TraceKind, sizes: &[usize]) {
 
 #[test]
 fn steady_rates_continuous_facet_velocity() {
-    convergence_study(ProblemKind::Steady, TraceKind::Continuous, &[4, 8, 16, 32]);
+    convergence_study(
+        ManufacturedProblem::Steady,
+        TraceKind::Continuous,
+        &[4, 8, 16, 32],
+    );
 }
 
 #[test]
 fn steady_rates_discontinuous_facet_velocity() {
     convergence_study(
-        ProblemKind::Steady,
+        ManufacturedProblem::Steady,
         TraceKind::Discontinuous,
         &[4, 8, 16, 32],
     );
@@ -172,7 +177,7 @@ fn steady_rates_discontinuous_facet_velocity() {
 #[test]
 fn variable_density_and_viscosity_rates() {
     convergence_study(
-        ProblemKind::Variable,
+        ManufacturedProblem::Variable(VARIABLE),
         TraceKind::Continuous,
         &[4, 8, 16, 32],
     );
@@ -181,7 +186,7 @@ fn variable_density_and_viscosity_rates() {
 #[test]
 fn variable_density_and_viscosity_rates_discontinuous() {
     convergence_study(
-        ProblemKind::Variable,
+        ManufacturedProblem::Variable(VARIABLE),
         TraceKind::Discontinuous,
         &[4, 8, 16, 32],
     );
@@ -594,10 +599,12 @@ fn errors_are_typed() {
 }
 
 /// `cases/stokes_mms.toml` parses and its study (n = 4…32, k = 1, 2, 3) gives the asserted
-/// rates through the same `convergence::run` the CLI calls, for both problem kinds.
+/// rates through the same `app::stokes_study::run` the CLI calls, for both problem kinds.
 #[test]
 fn case_file_convergence_study() {
-    use pmflow::stokes::convergence::{format_table, run, ConvergenceConfig, ConvergenceRow};
+    use pmflow::app::stokes_study::{
+        format_table, run, ConvergenceConfig, ConvergenceRow, ProblemKind, StudyError,
+    };
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/cases/stokes_mms.toml");
     let text = std::fs::read_to_string(path).unwrap();
     let mut config: ConvergenceConfig = toml::from_str(&text).unwrap();
@@ -630,7 +637,7 @@ fn case_file_convergence_study() {
         }
     }
     config.mesh.domain = [[0.0, 0.0], [2.0, 1.0]];
-    assert!(matches!(run(&config, |_| {}), Err(StokesError::Config(_))));
+    assert!(matches!(run(&config, |_| {}), Err(StudyError::Config(_))));
 }
 
 /// Nested dissection on the crossed, x-periodic mesh of the Rayleigh–Taylor case (where dofs on

@@ -1,4 +1,5 @@
-//! Manufactured solutions for the Stokes tests and the convergence study (docs/validation.md#hdg-stokes-manufactured-solutions).
+//! Manufactured solutions for the Stokes tests and the convergence study (docs/validation.md#hdg-stokes-manufactured-solutions),
+//! and [`solve_manufactured`], which solves one of them and measures the errors.
 //!
 //! With `a(s) = s²(1−s)²`, the velocity of the reference unit tests is
 //! `U = (a(x) a'(y), −a(y) a'(x))` (`a'(s) = 2s − 6s² + 4s³`), divergence-free and zero on the
@@ -10,7 +11,17 @@
 //!   ranging over `[1, 3]`), one Backward-Euler step from `u* = U/2` with gravity `g`:
 //!   `f = ρ (U − U/2)/Δt − 2 ε(U) ∇μ − μ ΔU + ∇P − ρ g`, so that `(U, P)` solves method.md#hdg-stokes-step exactly.
 
+use super::diagnostics::{
+    boundary_normal_leak, divergence_l2, normal_jump_max, pressure_l2_error, velocity_l2_error,
+};
+use super::{
+    constant_field, BackwardEuler, BoundaryConditions, StokesError, StokesInputs, StokesParameters,
+    StokesSolver, StokesStatistics,
+};
+use crate::fem::{DgField, LagrangeTriangle};
+use crate::mesh::Mesh;
 use std::f64::consts::PI;
+use std::time::Instant;
 
 fn a(s: f64) -> f64 {
     s * s * (1.0 - s) * (1.0 - s)
@@ -123,6 +134,108 @@ impl VariableCoefficients {
         }
         f
     }
+}
+
+/// Which manufactured problem [`solve_manufactured`] solves.
+#[derive(Clone, Copy, Debug)]
+pub enum ManufacturedProblem {
+    /// Steady Stokes of validation.md#hdg-stokes-manufactured-solutions (`ν = 1`,
+    /// [`steady_force`]).
+    Steady,
+    /// One Backward-Euler step with the smooth, non-constant `ρ, μ ∈ [1, 3]` of
+    /// [`VariableCoefficients`], given as DG `P_k` interpolants.
+    Variable(VariableCoefficients),
+}
+
+/// Errors and diagnostics of one manufactured-solution solve.
+#[derive(Clone, Debug)]
+pub struct ManufacturedResult {
+    /// `‖u − u_h‖_{L²}`.
+    pub u_l2_error: f64,
+    /// `‖p − p_h‖_{L²}` (means subtracted).
+    pub p_l2_error: f64,
+    /// `‖∇·u_h‖_{L²}`.
+    pub div_u_l2: f64,
+    /// Largest interior normal jump (Gauss and end points).
+    pub normal_jump_max: f64,
+    /// Largest boundary normal leak `|u_h·n − ū_h·n|`.
+    pub boundary_leak_max: f64,
+    /// Wall time of set-up and solve (s).
+    pub wall_s: f64,
+    /// Solver statistics.
+    pub statistics: StokesStatistics,
+}
+
+/// Solves the manufactured `problem` on `mesh` (the unit square, no-slip) and measures it.
+///
+/// # Errors
+/// Any [`StokesError`] of the solver.
+pub fn solve_manufactured(
+    mesh: &Mesh,
+    params: StokesParameters,
+    problem: ManufacturedProblem,
+) -> Result<ManufacturedResult, StokesError> {
+    let k = params.degree;
+    let start = Instant::now();
+    let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
+    let solution = match problem {
+        ManufacturedProblem::Steady => {
+            let one = constant_field(mesh, 1.0);
+            let force = |x: [f64; 2]| steady_force(1.0, x);
+            solver.solve(
+                mesh,
+                &StokesInputs {
+                    density: &one,
+                    viscosity: &one,
+                    time_step: None,
+                    gravity: [0.0, 0.0],
+                    force: Some(&force),
+                },
+            )?
+        }
+        ManufacturedProblem::Variable(v) => {
+            let basis = LagrangeTriangle::new(k);
+            let rho = DgField::interpolate(mesh, &basis, 1, |x, o| {
+                o[0] = VariableCoefficients::density(x)
+            });
+            let mu = DgField::interpolate(mesh, &basis, 1, |x, o| {
+                o[0] = VariableCoefficients::viscosity(x)
+            });
+            let us = DgField::interpolate(mesh, &basis, 2, |x, o| {
+                o.copy_from_slice(&VariableCoefficients::previous_velocity(x))
+            });
+            let force = |x: [f64; 2]| v.force(x);
+            solver.solve(
+                mesh,
+                &StokesInputs {
+                    density: &rho,
+                    viscosity: &mu,
+                    time_step: Some(BackwardEuler {
+                        dt: v.dt,
+                        previous_velocity: &us,
+                    }),
+                    gravity: v.gravity,
+                    force: Some(&force),
+                },
+            )?
+        }
+    };
+    let wall_s = start.elapsed().as_secs_f64();
+    let leak = boundary_normal_leak(
+        mesh,
+        &solution.velocity,
+        &solution.facet_velocity,
+        &solution.facet_velocity_space,
+    );
+    Ok(ManufacturedResult {
+        u_l2_error: velocity_l2_error(mesh, &solution.velocity, velocity),
+        p_l2_error: pressure_l2_error(mesh, &solution.pressure, pressure),
+        div_u_l2: divergence_l2(mesh, &solution.velocity),
+        normal_jump_max: normal_jump_max(mesh, &solution.velocity).max(),
+        boundary_leak_max: leak.max(),
+        wall_s,
+        statistics: solution.statistics,
+    })
 }
 
 #[cfg(test)]

@@ -36,8 +36,9 @@
 //! blocks of method.md#stokes-cell-blocks, pure kernels), [`condense`] (method.md#stokes-static-condensation on one cell), [`bc`] (method.md#stokes-boundary-conditions: velocity
 //! conditions and the pressure gauge), [`solver`] (assembly loop, factorisation, back
 //! substitution), [`diagnostics`] (divergence, normal jumps, errors), [`manufactured`] (exact
-//! solutions of validation.md#hdg-stokes-manufactured-solutions and a variable-coefficient one), [`convergence`] (the
-//! `pmflow convergence` study).
+//! solutions of validation.md#hdg-stokes-manufactured-solutions and a variable-coefficient one,
+//! and the solve that measures them; the `pmflow convergence` study built on it is
+//! `app::stokes_study`).
 
 #![warn(missing_docs)]
 // Index loops over basis functions and components mirror the formulas of method.md#stokes-cell-blocks term by term.
@@ -46,7 +47,6 @@
 pub mod assemble;
 pub mod bc;
 pub mod condense;
-pub mod convergence;
 pub mod diagnostics;
 pub mod element;
 pub mod manufactured;
@@ -59,7 +59,7 @@ pub use spaces::StokesSpaces;
 
 use crate::fem::{DgField, TraceKind};
 use crate::linalg::LinalgError;
-use crate::mesh::{Mesh, MeshError, Side};
+use crate::mesh::{Mesh, Side};
 
 /// Parameters of the discretisation (docs/method.md#stokes-weak-form, method.md#stokes-boundary-conditions).
 #[derive(Clone, Debug)]
@@ -239,12 +239,6 @@ pub enum StokesError {
         /// Tolerance.
         tolerance: f64,
     },
-    /// Building a mesh failed (convergence study).
-    #[error(transparent)]
-    Mesh(#[from] MeshError),
-    /// An invalid convergence configuration.
-    #[error("invalid convergence case: {0}")]
-    Config(String),
 }
 
 /// The constant scalar field `value` as a DG P_0 field (e.g. constant ρ or μ).
