@@ -108,7 +108,11 @@ fn conservation_divergence_and_bounds_over_300_steps() {
     }
     assert_eq!(sim.step, 300);
     // the instability grows: the bubble rose above its initial height
-    let (bubble, spike) = sim.interface_extent();
+    let (bubble, spike) = pmflow::app::diagnostics::interface_extent(
+        &sim.mesh,
+        &sim.state.rho,
+        pmflow::app::diagnostics::densities(&config),
+    );
     assert!(
         bubble > 2.1 && spike < 1.9,
         "bubble {bubble}, spike {spike}"

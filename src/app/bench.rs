@@ -2,6 +2,7 @@
 //! (docs/design.md#bench-output), written to `DIR/bench.json` and printed as a table.
 
 use super::config::{CaseConfig, Model};
+use super::diagnostics::{densities, interface_extent};
 use super::two_phase::build_two_phase;
 use super::AppError;
 use crate::flow::PhaseTimes;
@@ -37,6 +38,7 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
     io::create_dir_all(dir)?;
     let t_setup = Instant::now();
     let mut sim = build_two_phase(config)?;
+    let densities = densities(config);
     let setup_s = t_setup.elapsed().as_secs_f64();
     let dt = config.time.dt;
     if std::env::var("PMFLOW_BENCH_VERBOSE").is_ok() {
@@ -55,7 +57,13 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         let mut t = PhaseTimes::default();
         let start = Instant::now();
         let r = sim.step(dt, &mut t)?;
-        // the per-step CSV row a run would write
+        // the interface diagnostics and the per-step CSV row a run would write
+        let t_diag = Instant::now();
+        std::hint::black_box(interface_extent(&sim.mesh, &sim.state.rho, densities));
+        t.add(
+            crate::flow::Phase::Diagnostics,
+            t_diag.elapsed().as_secs_f64(),
+        );
         let t_out = Instant::now();
         let row = format!(
             "{},{:?},{:?},{:?}\n",

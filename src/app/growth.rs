@@ -2,8 +2,10 @@
 //! amplitude η(t) of the cos(2πx/λ) interface mode, fit d ln η / dt over a window.
 
 use super::config::CaseConfig;
+use super::diagnostics::{densities, interface_mode};
 use super::two_phase::build_two_phase;
 use super::AppError;
+use crate::flow::two_phase::TwoPhase;
 use crate::flow::PhaseTimes;
 
 /// Linear-theory growth rate `n √(W/g)` of the seed's case (A = 0.5, Re = 256, equal ν).
@@ -65,8 +67,11 @@ pub fn growth_rate_with_progress(
         .ok_or_else(|| AppError::Input("growth rate needs an [interface] table".into()))?
         .wavelength;
     let mut sim = build_two_phase(config)?;
+    let densities = densities(config);
+    let mode =
+        |sim: &TwoPhase| interface_mode(&sim.mesh, &sim.basis, &sim.state.rho, densities, lambda);
     let mut time = vec![0.0];
-    let mut amplitude = vec![sim.interface_mode(lambda)];
+    let mut amplitude = vec![mode(&sim)];
     let mut times = PhaseTimes::default();
     let dt = config.time.dt;
     let steps = ((t1 / dt).ceil() as usize).max(1);
@@ -75,7 +80,7 @@ pub fn growth_rate_with_progress(
         on_step(s, steps);
         if s % every.max(1) == 0 || s == steps {
             time.push(sim.time);
-            amplitude.push(sim.interface_mode(lambda));
+            amplitude.push(mode(&sim));
         }
     }
     let rate = fit_rate(&time, &amplitude, t0, t1);

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod console;
+pub mod diagnostics;
 pub mod growth;
 pub mod interrupt;
 pub mod lock;

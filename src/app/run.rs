@@ -35,6 +35,8 @@ pub struct StepRecord {
     pub times: PhaseTimes,
     /// Text for the progress bar.
     pub progress: String,
+    /// Warnings of the step (printed above the progress bar).
+    pub warnings: Vec<String>,
 }
 
 /// A time-stepping model driven by [`run`].
@@ -434,6 +436,9 @@ pub fn run<S: Simulation>(
                 return Err(e);
             }
         };
+        for warning in &record.warnings {
+            super::progress::message(progress.as_ref(), warning);
+        }
         let step = sim.steps_done();
         let wall = wall0 + start.elapsed().as_secs_f64();
         let mut row = std::mem::take(&mut record.row);

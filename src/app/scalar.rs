@@ -263,6 +263,7 @@ impl Simulation for ScalarRun {
             sparse_cells: (0, None),
             times: r.times,
             progress: format!("t = {:.4}  mass drift {:+.2e}", r.time, r.mass - m0),
+            warnings: Vec::new(),
         })
     }
 

@@ -3,12 +3,13 @@
 
 use super::checkpoint::{particle_blocks, restore_block, restore_particles, Checkpoint};
 use super::config::{CaseConfig, FacetVelocity, InitialDensity, Layout, Wall};
+use super::diagnostics::{densities, interface_extent};
 use super::output::{f, i, Snapshots};
 use super::run::{RunOutcome, RunTotals, Simulation, StepRecord};
 use super::{AppError, RunOptions};
 use crate::fem::{DgField, TraceKind};
 use crate::flow::two_phase::{MeshState, ParticleSlots, TwoPhase, TwoPhaseParams, TwoPhaseReport};
-use crate::flow::PhaseTimes;
+use crate::flow::{Phase, PhaseTimes};
 use crate::mesh::{rectangle, Side};
 use crate::particles::{seed, ParticleBoundary, Tracker};
 use crate::projection::{project_bounded_l2, project_l2, ParticleView, PdeProjectionParams};
@@ -17,6 +18,7 @@ use crate::stokes::{
 };
 use serde_json::{Map, Value};
 use std::path::Path;
+use std::time::Instant;
 
 /// Diagnostics columns of a two-phase run (docs/design.md#output-folder).
 pub const TWO_PHASE_COLUMNS: [&str; 14] = [
@@ -156,7 +158,6 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         stokes_density: tp.stokes_density,
         tableau: config.particles.advection.tableau(),
         momentum_fallback_l2: tp.momentum_fallback_l2,
-        densities: [fluid.rho_light, fluid.rho_heavy],
         reuse: config.solver.projection_reuse_policy(),
     };
     Ok(TwoPhase::new(
@@ -175,8 +176,12 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
 pub struct TwoPhaseRun {
     /// The simulation.
     pub sim: TwoPhase,
+    /// `[ρ_light, ρ_heavy]`: the level of the interface diagnostics.
+    pub densities: [f64; 2],
     /// The last step's report.
     pub last: TwoPhaseReport,
+    /// The last step's `(bubble_y, spike_y)` ([`interface_extent`]).
+    pub last_extent: (f64, f64),
 }
 
 impl Simulation for TwoPhaseRun {
@@ -195,6 +200,10 @@ impl Simulation for TwoPhaseRun {
     fn advance(&mut self, dt: f64, m0: f64) -> Result<StepRecord, AppError> {
         let mut times = PhaseTimes::default();
         let r = self.sim.step(dt, &mut times)?;
+        let t = Instant::now();
+        let (bubble_y, spike_y) =
+            interface_extent(&self.sim.mesh, &self.sim.state.rho, self.densities);
+        times.add(Phase::Diagnostics, t.elapsed().as_secs_f64());
         let rel = (r.mass - m0) / m0;
         let record = StepRecord {
             row: vec![
@@ -208,8 +217,8 @@ impl Simulation for TwoPhaseRun {
                 f(r.rho_max),
                 f(r.div_u_max),
                 f(r.kinetic_energy),
-                f(r.bubble_y),
-                f(r.spike_y),
+                f(bubble_y),
+                f(spike_y),
                 i(r.particles),
             ],
             mass: if r.kinetic_energy.is_finite() {
@@ -224,10 +233,21 @@ impl Simulation for TwoPhaseRun {
             times,
             progress: format!(
                 "t = {:.3}  mass drift {:+.1e}  bubble {:.3} spike {:.3}",
-                r.time, rel, r.bubble_y, r.spike_y
+                r.time, rel, bubble_y, spike_y
             ),
+            warnings: r
+                .momentum_fallback_error
+                .iter()
+                .map(|e| {
+                    format!(
+                        "warning: step {}: momentum projection failed ({e}); using the plain l2 fit",
+                        r.step
+                    )
+                })
+                .collect(),
         };
         self.last = r;
+        self.last_extent = (bubble_y, spike_y);
         Ok(record)
     }
 
@@ -319,20 +339,23 @@ impl Simulation for TwoPhaseRun {
             "unknowns".into(),
             serde_json::json!({"density": u[0], "momentum": u[1], "stokes": u[2]}),
         );
-        summary.insert(
-            "final".into(),
-            serde_json::to_value(self.last).expect("serialisable"),
-        );
+        let mut last = serde_json::to_value(&self.last).expect("serialisable");
+        if let Value::Object(fields) = &mut last {
+            fields.insert("bubble_y".into(), self.last_extent.0.into());
+            fields.insert("spike_y".into(), self.last_extent.1.into());
+        }
+        summary.insert("final".into(), last);
         summary.insert("max_div_u".into(), totals.max_div_u.into());
     }
 
     fn final_line(&self, o: &RunOutcome) -> String {
         let l = &self.last;
+        let (bubble_y, spike_y) = self.last_extent;
         let t = &o.totals;
         format!(
             "step {} t = {:.4}: mass {:.15e} (max |rel. change| {:.1e}), max eq.(14) {:.1e}, max div u {:.1e}, rho [{:.4}, {:.4}], bubble {:.4}, spike {:.4}; {:.1} s ({:.4} s/step)",
             l.step, l.time, l.mass, t.max_abs_mass_rel_change, t.max_local_mass_residual, t.max_div_u,
-            l.rho_min, l.rho_max, l.bubble_y, l.spike_y, o.wall_s_this_invocation,
+            l.rho_min, l.rho_max, bubble_y, spike_y, o.wall_s_this_invocation,
             o.wall_s_this_invocation / o.steps_this_invocation.max(1) as f64
         )
     }
@@ -348,7 +371,9 @@ pub fn run_two_phase(
     super::run::run(case_path, config, opts, resume, |c| {
         Ok(TwoPhaseRun {
             sim: build_two_phase(c)?,
+            densities: densities(c),
             last: TwoPhaseReport::default(),
+            last_extent: (0.0, 0.0),
         })
     })
 }

@@ -17,6 +17,7 @@ use crate::particles::{
 };
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
+    ProjectionError,
 };
 use crate::stokes::{BackwardEuler, StokesCoefficients, StokesInputs, StokesSolver};
 use rayon::prelude::*;
@@ -67,8 +68,6 @@ pub struct TwoPhaseParams {
     pub tableau: ButcherTableau,
     /// Fall back to a plain ℓ² fit of the particle velocities when the momentum projection fails.
     pub momentum_fallback_l2: bool,
-    /// Density of the light and heavy fluids (for the interface level).
-    pub densities: [f64; 2],
     /// Reuse of the global factorisations across steps (`None`: factorise every step).
     pub reuse: Option<crate::linalg::ReusePolicy>,
 }
@@ -106,7 +105,7 @@ pub struct ParticleSlots {
 }
 
 /// Diagnostics of one step (feeds `diagnostics.csv`).
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct TwoPhaseReport {
     /// Step (1-based).
     pub step: usize,
@@ -131,14 +130,13 @@ pub struct TwoPhaseReport {
     pub div_u_max: f64,
     /// `½ ∫ ρ_h^{n+1} |u_h^{n+1}|²`.
     pub kinetic_energy: f64,
-    /// Highest point of the light fluid (mean-density contour of `ρ_h^{n+1}`).
-    pub bubble_y: f64,
-    /// Lowest point of the heavy fluid.
-    pub spike_y: f64,
     /// Particles.
     pub particles: usize,
     /// Whether the momentum projection fell back to plain ℓ².
     pub momentum_fallback: bool,
+    /// Why it fell back (`Some` exactly when `momentum_fallback`): the caller reports it.
+    #[serde(skip)]
+    pub momentum_fallback_error: Option<ProjectionError>,
     /// Relative residual of the condensed Stokes solve.
     pub stokes_residual: f64,
 }
@@ -366,11 +364,10 @@ impl TwoPhase {
             message: format!("Stokes: {e}"),
         };
         let (u_star, momentum_residual, fallback) = match momentum {
-            Ok(out) => (out.field, out.local_residual, false),
+            Ok(out) => (out.field, out.local_residual, None),
             Err(e) if self.params.momentum_fallback_l2 => {
-                eprintln!("warning: step {step}: momentum projection failed ({e}); using the plain l2 fit");
                 let f = project_l2(&self.mesh, &self.basis, &velocity_view).map_err(proj_err)?;
-                (f, f64::NAN, true)
+                (f, f64::NAN, Some(e))
             }
             Err(e) => return Err(proj_err(e)),
         };
@@ -440,7 +437,6 @@ impl TwoPhase {
         let div_u_max =
             crate::stokes::diagnostics::divergence_max(&self.mesh, &self.state.velocity);
         let kinetic_energy = self.kinetic_energy();
-        let (bubble_y, spike_y) = self.interface_extent();
         times.add(Phase::Diagnostics, t.elapsed().as_secs_f64());
         Ok(TwoPhaseReport {
             step,
@@ -454,10 +450,9 @@ impl TwoPhase {
             rho_max,
             div_u_max,
             kinetic_energy,
-            bubble_y,
-            spike_y,
             particles: self.particles.len(),
-            momentum_fallback: fallback,
+            momentum_fallback: fallback.is_some(),
+            momentum_fallback_error: fallback,
             stokes_residual: st.relative_residual,
         })
     }
@@ -546,84 +541,5 @@ impl TwoPhase {
             }
             e
         })
-    }
-
-    /// Highest and lowest `y` of the mean-density contour of `ρ_h`: the bubble front and the
-    /// spike tip. The contour is taken on the continuous piecewise-linear field of the vertex
-    /// averages of `ρ_h` (a DG field can jump across the contour between cells).
-    pub fn interface_extent(&self) -> (f64, f64) {
-        let level = 0.5 * (self.params.densities[0] + self.params.densities[1]);
-        let rho = &self.state.rho;
-        let mesh = &self.mesh;
-        let nv = mesh.num_vertex_indices();
-        let mut sum = vec![0.0; nv];
-        let mut count = vec![0u32; nv];
-        for (c, cell) in mesh.cells.iter().enumerate() {
-            let v = rho.cell(c);
-            for (a, &vert) in cell.iter().enumerate() {
-                let vi = mesh.vertex_index(vert as usize);
-                sum[vi] += v[a];
-                count[vi] += 1;
-            }
-        }
-        let avg: Vec<f64> = sum.iter().zip(&count).map(|(s, n)| s / *n as f64).collect();
-        (0..mesh.num_cells())
-            .into_par_iter()
-            .map(|c| {
-                let cell = mesh.cells[c];
-                let mut lo = f64::INFINITY;
-                let mut hi = f64::NEG_INFINITY;
-                for e in 0..3 {
-                    let (va, vb) = (cell[e] as usize, cell[(e + 1) % 3] as usize);
-                    let ra = avg[mesh.vertex_index(va)] - level;
-                    let rb = avg[mesh.vertex_index(vb)] - level;
-                    if (ra <= 0.0 && rb > 0.0) || (ra > 0.0 && rb <= 0.0) {
-                        let t = ra / (ra - rb);
-                        let (ya, yb) = (mesh.vertices[va][1], mesh.vertices[vb][1]);
-                        let y = ya + t * (yb - ya);
-                        lo = lo.min(y);
-                        hi = hi.max(y);
-                    }
-                }
-                (hi, lo)
-            })
-            .reduce(
-                || (f64::NEG_INFINITY, f64::INFINITY),
-                |a, b| (a.0.max(b.0), a.1.min(b.1)),
-            )
-    }
-}
-
-impl TwoPhase {
-    /// Amplitude of the `cos(2πx/λ)` mode of the interface height, from the density field:
-    /// for a sharp interface `y = y0 + η cos(2πx/λ) + …` with the heavy fluid above,
-    /// `∫_Ω ρ cos(2πx/λ) = −(ρ_heavy − ρ_light) η L_x / 2` (λ dividing the width `L_x`), so
-    /// `η = −2 ∫ρ_h cos(2πx/λ) / ((ρ_heavy − ρ_light) L_x)`. Integrates the whole field, so
-    /// particle noise averages out (used for the linear growth rate, docs/validation.md#linear-growth-rate).
-    pub fn interface_mode(&self, wavelength: f64) -> f64 {
-        let basis = &self.basis;
-        let tables = CellTables::new(basis, basis.degree + 8);
-        let n = basis.dim();
-        let mesh = &self.mesh;
-        let rho = &self.state.rho;
-        let k = 2.0 * std::f64::consts::PI / wavelength;
-        let integral: f64 = (0..mesh.num_cells())
-            .into_par_iter()
-            .map(|c| {
-                let g = mesh.cell_geometry(c);
-                let v = rho.cell(c);
-                let mut s = 0.0;
-                for q in 0..tables.num_points() {
-                    let x = g.to_physical(tables.rule.points[q]);
-                    let phi = tables.phi_at(q);
-                    let r: f64 = (0..n).map(|i| phi[i] * v[i]).sum();
-                    s += tables.weight(q, g) * r * (k * x[0]).cos();
-                }
-                s
-            })
-            .sum();
-        let width = mesh.domain[1][0] - mesh.domain[0][0];
-        let [rl, rh] = self.params.densities;
-        -2.0 * integral / ((rh - rl) * width)
     }
 }
