@@ -13,7 +13,7 @@
 //!
 //! | module | holds |
 //! |---|---|
-//! | [`app`] | case files ([`app::load_case`]), run loops, output folder, checkpoints, bench, convergence and growth-rate studies |
+//! | [`app`] | case files ([`app::load_case`]), run loops, output folder, checkpoints, bench, convergence and growth-rate studies, Rayleigh–Taylor diagnostics |
 //! | [`flow`] | the order of a time step: [`flow::scalar::ScalarTransport`], [`flow::two_phase::TwoPhase`] |
 //! | [`projection`] | ℓ² and bounded ℓ² fits, the PDE-constrained projection [`projection::PdeProjection`] |
 //! | [`stokes`] | the HDG Stokes step: spaces, cell kernels, static condensation, boundary conditions, [`stokes::StokesSolver`] |

@@ -1,5 +1,6 @@
-//! Application layer: case configuration, run loops, output scheduling and the refinement
-//! studies behind the CLI subcommands.
+//! Application layer: case configuration, run loops, output scheduling, the refinement
+//! studies behind the CLI subcommands, case-specific (Rayleigh–Taylor) diagnostics, and all
+//! printing: the layers below return what they have to say.
 
 pub mod allocator;
 pub mod bench;

@@ -26,7 +26,8 @@ pub enum Phase {
     /// The numeric factorisation inside [`Phase::StokesSolve`] (a part of it, not added to
     /// the step total).
     StokesFactorisation,
-    /// End-of-step diagnostics (divergence, kinetic energy, interface extent).
+    /// End-of-step diagnostics (divergence and kinetic energy in the step; the interface
+    /// extent of `app::diagnostics`, added by the run loop).
     Diagnostics,
     /// Particle velocity update.
     ParticleUpdate,
