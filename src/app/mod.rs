@@ -1,11 +1,13 @@
-//! Application layer: case configuration, run loops, output scheduling and the refinement
-//! studies behind the CLI subcommands.
+//! Application layer: case configuration, run loops, output scheduling, the refinement
+//! studies behind the CLI subcommands, case-specific (Rayleigh–Taylor) diagnostics, and all
+//! printing: the layers below return what they have to say.
 
 pub mod allocator;
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
 pub mod console;
+pub mod diagnostics;
 pub mod growth;
 pub mod interrupt;
 pub mod lock;
