@@ -443,3 +443,64 @@ fn case_file_mesh_and_boundary_checks() {
         csv
     );
 }
+
+/// Particle population control on the obstacle mesh (`[particles] min_per_cell`,
+/// `max_per_cell` forcing additions and removals in every cell): the mass stays conserved to
+/// round-off in every step and the particle count stays within the bounds.
+#[test]
+fn population_control_keeps_mass_and_bounds() {
+    let dir = temp_dir("population");
+    let obstacle = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/meshes/rt_obstacle.msh");
+    let text = RT_GMSH
+        .replace("MESH", obstacle.to_str().unwrap())
+        .replace(
+            "BOUNDARIES",
+            "bottom = \"no_slip\"\ntop = \"no_slip\"\ncylinder = \"no_slip\"",
+        )
+        .replace(
+            "per_cell = 12",
+            "per_cell = 6\nmin_per_cell = 9\nmax_per_cell = 11",
+        )
+        .replace("t_end = 0.002", "t_end = 0.005");
+    let p = write_case(&dir, "population.toml", &text);
+    let out = dir.join("out");
+    let (code, err) = run(&["run", p.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let mesh = read_msh(&obstacle).unwrap().to_mesh().unwrap();
+    let n = mesh.num_cells();
+    let csv = std::fs::read_to_string(out.join("diagnostics.csv")).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<String>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 5);
+    for r in &rows {
+        let drift: f64 = r[col("mass_rel_change")].parse().unwrap();
+        assert!(drift.abs() <= 1e-13, "mass drift {drift:e}");
+        let count: usize = r[col("particles")].parse().unwrap();
+        assert!(
+            (9 * n..=11 * n).contains(&count),
+            "{count} particles for {n} cells"
+        );
+    }
+    // population control is refused where it does not apply, and max < min
+    let (code, err) = run(&[
+        "check",
+        "cases/pulse.toml",
+        "--set",
+        "particles.min_per_cell=4",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("particles.min_per_cell"), "{err}");
+    let (code, err) = run(&[
+        "check",
+        p.to_str().unwrap(),
+        "--set",
+        "particles.max_per_cell=5",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("particles.max_per_cell"), "{err}");
+}

@@ -350,6 +350,18 @@ pub struct ParticlesConfig {
     /// Time integrator.
     #[serde(default = "default_integrator")]
     pub advection: Integrator,
+    /// Population control (model `two_phase`): cells with fewer particles receive new ones
+    /// at random positions, with density and velocity from the mesh fields (0: off).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub min_per_cell: usize,
+    /// Population control (model `two_phase`): cells with more particles lose the most
+    /// redundant ones (0: off).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub max_per_cell: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 fn default_layout() -> Layout {
@@ -376,6 +388,8 @@ impl Default for ParticlesConfig {
             per_cell: default_per_cell(),
             seed: default_seed(),
             advection: default_integrator(),
+            min_per_cell: 0,
+            max_per_cell: 0,
         }
     }
 }
@@ -1150,6 +1164,37 @@ pub fn validate(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
             key,
             format!("{value} gives more than {MAX_PARTICLES} particles"),
         );
+    }
+    let (min, max) = (c.particles.min_per_cell, c.particles.max_per_cell);
+    if (min > 0 || max > 0) && c.model != Model::TwoPhase {
+        let key = if min > 0 {
+            "particles.min_per_cell"
+        } else {
+            "particles.max_per_cell"
+        };
+        return bad(
+            key,
+            "population control is for model = \"two_phase\"".into(),
+        );
+    }
+    if max > 0 && max < min {
+        return bad(
+            "particles.max_per_cell",
+            format!("must be 0 (off) or ≥ particles.min_per_cell = {min}, got {max}"),
+        );
+    }
+    if min > 0 {
+        let fits = c
+            .mesh
+            .num_triangles()
+            .and_then(|t| t.checked_mul(min))
+            .is_some_and(|n| n <= MAX_PARTICLES);
+        if !fits {
+            return bad(
+                "particles.min_per_cell",
+                format!("{min} gives more than {MAX_PARTICLES} particles"),
+            );
+        }
     }
     if !(c.time.dt > 0.0 && c.time.dt.is_finite()) {
         return bad("time.dt", format!("must be > 0, got {}", c.time.dt));

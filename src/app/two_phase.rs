@@ -160,6 +160,12 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         tableau: config.particles.advection.tableau(),
         momentum_fallback_l2: tp.momentum_fallback_l2,
         reuse: config.solver.projection_reuse_policy(),
+        population: crate::particles::PopulationBounds {
+            min_per_cell: config.particles.min_per_cell,
+            max_per_cell: config.particles.max_per_cell,
+        },
+        population_seed: config.particles.seed,
+        density_bounds: [lo, hi],
     };
     Ok(TwoPhase::new(
         mesh,

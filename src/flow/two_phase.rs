@@ -13,7 +13,8 @@ use super::{FlowError, Phase, PhaseTimes};
 use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
 use crate::mesh::Mesh;
 use crate::particles::{
-    advect, ButcherTableau, CellVelocity, Particles, PropertyId, Tracker, VelocityField,
+    advect, control_population, ButcherTableau, CellVelocity, Particles, PopulationBounds,
+    PopulationReport, PropertyId, Tracker, VelocityField,
 };
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
@@ -70,6 +71,12 @@ pub struct TwoPhaseParams {
     pub momentum_fallback_l2: bool,
     /// Reuse of the global factorisations across steps (`None`: factorise every step).
     pub reuse: Option<crate::linalg::ReusePolicy>,
+    /// Particle population control after the advection (inactive by default).
+    pub population: PopulationBounds,
+    /// Seed of the population control's positions (mixed with the step number).
+    pub population_seed: u64,
+    /// Bounds `[lo, hi]` for the density of new particles (the two fluids' densities).
+    pub density_bounds: [f64; 2],
 }
 
 /// The mesh state carried between steps (docs/method.md#state-carried-between-steps).
@@ -139,6 +146,9 @@ pub struct TwoPhaseReport {
     pub momentum_fallback_error: Option<ProjectionError>,
     /// Relative residual of the condensed Stokes solve.
     pub stokes_residual: f64,
+    /// Particles added and removed by the population control.
+    #[serde(default)]
+    pub population: (usize, usize),
 }
 
 /// Two-phase solver state: mesh, particles, mesh fields and the reusable solvers.
@@ -274,6 +284,7 @@ impl TwoPhase {
         )
         .map_err(|source| FlowError::Locate { step, source })?;
         self.particles.resort_on_schedule(step);
+        let population = self.control_population(step);
         times.add(Phase::Advect, t.elapsed().as_secs_f64());
 
         // 2. density projection
@@ -454,6 +465,7 @@ impl TwoPhase {
             momentum_fallback: fallback.is_some(),
             momentum_fallback_error: fallback,
             stokes_residual: st.relative_residual,
+            population: (population.added, population.removed),
         })
     }
 
@@ -488,6 +500,34 @@ impl TwoPhase {
             }
         });
         out
+    }
+
+    /// method.md#particle-population-control: fills and thins the cells to the population
+    /// bounds; a new particle takes `ρ_h^n` (clipped to the fluids' densities), `u_h^n` and
+    /// `δu^n` at its position.
+    fn control_population(&mut self, step: usize) -> PopulationReport {
+        if !self.params.population.is_active() {
+            return PopulationReport::default();
+        }
+        let (mesh, basis, state, slots) = (&self.mesh, &self.basis, &self.state, self.slots);
+        let [lo, hi] = self.params.density_bounds;
+        let seed = self.params.population_seed ^ (step as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        control_population(
+            mesh,
+            &mut self.particles,
+            self.params.population,
+            seed,
+            |c, x, p, ps| {
+                let mut r = [0.0];
+                state.rho.eval(mesh, basis, c, x, &mut r);
+                ps.property_mut(slots.rho)[p] = r[0].clamp(lo, hi);
+                let mut v = [0.0; 2];
+                state.velocity.eval(mesh, basis, c, x, &mut v);
+                ps.property_mut(slots.velocity)[2 * p..2 * p + 2].copy_from_slice(&v);
+                state.du.eval(mesh, basis, c, x, &mut v);
+                ps.property_mut(slots.increment)[2 * p..2 * p + 2].copy_from_slice(&v);
+            },
+        )
     }
 
     /// method.md#particle-velocity-update: `Δ_p = δu^n(x_p)`; `u_p += Δ_p` (first step) or `θ_p Δ_p + (1−θ_p) δu_p`; `δu_p = Δ_p`.

@@ -156,7 +156,13 @@ mod tests {
         }
         // inactive bounds change nothing
         let before = p.x.clone();
-        let r = control_population(&mesh, &mut p, PopulationBounds::default(), 1, |_, _, _, _| {});
+        let r = control_population(
+            &mesh,
+            &mut p,
+            PopulationBounds::default(),
+            1,
+            |_, _, _, _| {},
+        );
         assert_eq!(r, PopulationReport::default());
         assert_eq!(p.x, before);
     }
