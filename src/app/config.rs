@@ -637,18 +637,30 @@ pub struct SolverConfig {
     /// Refactorise at least every this many solves.
     #[serde(default = "default_max_age")]
     pub max_age: usize,
-    /// Fill-reducing ordering of every global system: `"nested-dissection"` (geometric, the
-    /// default: 15.8 M factor entries for the 60 × 240 Stokes system), `"metis"` (METIS nested
-    /// dissection, 19.3 M there, but the least fill on graded unstructured meshes) or `"amd"`
-    /// (20.6 M); measurements in docs/design.md#fill-reducing-ordering.
-    /// (Not written when it is the default, so that case hashes, and with them `--resume`, of
-    /// runs made before this key existed still match.)
-    #[serde(default, skip_serializing_if = "is_default_ordering")]
-    pub ordering: crate::linalg::Ordering,
+    /// Fill-reducing ordering of every global system: `"nested-dissection"` (geometric),
+    /// `"metis"` (METIS nested dissection) or `"amd"`; without the key
+    /// ([`SolverConfig::ordering_for`]) `"nested-dissection"` on a structured mesh (60 × 240
+    /// Rayleigh–Taylor Stokes system: 15.8 M factor entries, METIS 19.3 M, AMD 20.6 M) and
+    /// `"metis"` on a Gmsh mesh (`[mesh] file`; obstacle case at 31 k cells: 13.4 M, geometric
+    /// 17.4 M); measurements in docs/design.md#fill-reducing-ordering.
+    /// (Not written when absent, so that case hashes, and with them `--resume`, of runs made
+    /// before this key existed still match.)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ordering: Option<crate::linalg::Ordering>,
 }
 
-fn is_default_ordering(o: &crate::linalg::Ordering) -> bool {
-    *o == crate::linalg::Ordering::default()
+impl SolverConfig {
+    /// The ordering of the global systems on `mesh`: the `ordering` key, else the one measured
+    /// best for that kind of mesh (geometric nested dissection on a structured mesh, METIS on a
+    /// Gmsh mesh).
+    pub fn ordering_for(&self, mesh: &MeshConfig) -> crate::linalg::Ordering {
+        use crate::linalg::Ordering;
+        self.ordering.unwrap_or(if mesh.file.is_some() {
+            Ordering::Metis
+        } else {
+            Ordering::NestedDissection
+        })
+    }
 }
 
 fn default_rel_tol() -> f64 {
@@ -1480,6 +1492,65 @@ velocity = [1.0, 1.0]
         // the same keys at sizes that fit pass
         let sets = [study.to_string(), lattice.to_string()];
         validate(p, &parse_case(p, PULSE, &sets).unwrap()).unwrap();
+    }
+
+    #[test]
+    fn ordering_defaults_by_mesh_kind_and_hashes_as_before() {
+        use crate::app::run::case_hash;
+        use crate::linalg::Ordering;
+        let p = Path::new("x.toml");
+        let gmsh = PULSE.replace(
+            "domain = [[0.0, 0.0], [1.0, 1.0]]\ncells = [8, 8]\nperiodic = [\"x\", \"y\"]",
+            "file = \"square.msh\"",
+        );
+        let case = |text: &str, ordering: Option<&str>| {
+            let sets: Vec<String> = ordering
+                .map(|o| format!("solver.ordering=\"{o}\""))
+                .into_iter()
+                .collect();
+            parse_case(p, text, &sets).unwrap()
+        };
+        let structured = case(PULSE, None);
+        let unstructured = case(&gmsh, None);
+        assert!(unstructured.mesh.file.is_some());
+        assert_eq!(
+            structured.solver.ordering_for(&structured.mesh),
+            Ordering::NestedDissection
+        );
+        assert_eq!(
+            unstructured.solver.ordering_for(&unstructured.mesh),
+            Ordering::Metis
+        );
+        for text in [PULSE, gmsh.as_str()] {
+            for (o, want) in [
+                ("nested-dissection", Ordering::NestedDissection),
+                ("metis", Ordering::Metis),
+                ("amd", Ordering::Amd),
+            ] {
+                let c = case(text, Some(o));
+                assert_eq!(c.solver.ordering_for(&c.mesh), want);
+            }
+        }
+        // the hash is that of the ordering in effect, absent when geometric: a structured
+        // case hashes as before the key existed, with or without it
+        assert_eq!(
+            case_hash(&case(PULSE, Some("nested-dissection"))),
+            case_hash(&structured)
+        );
+        assert_ne!(
+            case_hash(&case(PULSE, Some("metis"))),
+            case_hash(&structured)
+        );
+        // a Gmsh case without the key runs METIS: not the trajectory of one that runs the
+        // geometric order (as Gmsh cases did before this default)
+        assert_eq!(
+            case_hash(&case(&gmsh, Some("metis"))),
+            case_hash(&unstructured)
+        );
+        assert_ne!(
+            case_hash(&case(&gmsh, Some("nested-dissection"))),
+            case_hash(&unstructured)
+        );
     }
 
     #[test]

@@ -195,6 +195,11 @@ fn trajectory_part(config: &CaseConfig) -> CaseConfig {
     c.time.t_end = 0.0;
     c.name = String::new();
     c.output = Default::default();
+    // the ordering in effect, absent when it is the geometric one (the only one before the
+    // `ordering` key, and before Gmsh meshes defaulted to METIS): checkpoints of earlier
+    // runs that used it still match, and a Gmsh case of before the METIS default does not
+    let ordering = c.solver.ordering_for(&c.mesh);
+    c.solver.ordering = (ordering != crate::linalg::Ordering::NestedDissection).then_some(ordering);
     c
 }
 
@@ -276,12 +281,21 @@ fn check_resume(
     let saved_path = dir.join("case.toml");
     let saved_text = std::fs::read_to_string(&saved_path)
         .map_err(|e| refuse(format!("cannot read its case.toml ({e})")))?;
-    let saved: CaseConfig = toml::from_str(&saved_text).map_err(|e| {
+    let mut saved: CaseConfig = toml::from_str(&saved_text).map_err(|e| {
         refuse(format!(
             "its case.toml does not parse ({})",
             e.message().lines().next().unwrap_or("")
         ))
     })?;
+    if saved.solver.ordering.is_none() && case_hash(&saved) != ck.case_hash {
+        // a Gmsh case run by a pmflow of before METIS became the default ordering of Gmsh
+        // meshes: it ran the geometric one, which the case must now name to resume
+        let mut geometric = saved.clone();
+        geometric.solver.ordering = Some(crate::linalg::Ordering::NestedDissection);
+        if case_hash(&geometric) == ck.case_hash {
+            saved = geometric;
+        }
+    }
     if case_hash(&saved) != ck.case_hash {
         return Err(refuse(
             "its case.toml does not match its checkpoint (the folder was changed)".into(),

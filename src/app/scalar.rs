@@ -89,7 +89,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
     let params = PdeProjectionParams {
         beta: config.projection.beta,
         zeta: config.projection.zeta,
-        ordering: config.solver.ordering,
+        ordering: config.solver.ordering_for(&config.mesh),
     };
     Ok(ScalarTransport::new(
         mesh,

@@ -123,7 +123,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
     }
     sp.free_slip_penalty = config.stokes.free_slip_penalty;
     sp.reuse = config.solver.stokes_reuse_policy();
-    sp.ordering = config.solver.ordering;
+    sp.ordering = config.solver.ordering_for(&config.mesh);
     let stokes =
         StokesSolver::new(&mesh, sp, &bcs).map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
     let facet_space = stokes.spaces().facet_velocity.clone();
@@ -148,12 +148,12 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         density_projection: PdeProjectionParams {
             beta: config.projection.beta,
             zeta: tp.zeta_density,
-            ordering: config.solver.ordering,
+            ordering: config.solver.ordering_for(&config.mesh),
         },
         momentum_projection: PdeProjectionParams {
             beta: config.projection.beta,
             zeta: 0.0,
-            ordering: config.solver.ordering,
+            ordering: config.solver.ordering_for(&config.mesh),
         },
         flux: tp.projection_flux,
         stokes_density: tp.stokes_density,

@@ -12,7 +12,9 @@
 
 use super::{LinalgError, ScatterPlan};
 
-/// Fill-reducing ordering of a sparse factorisation (case-file key `solver.ordering`).
+/// Fill-reducing ordering of a sparse factorisation (case-file key `solver.ordering`; without
+/// it a case uses [`Ordering::NestedDissection`] on a structured mesh and [`Ordering::Metis`] on
+/// a Gmsh mesh, `app::config::SolverConfig::ordering_for`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Ordering {
