@@ -19,7 +19,9 @@
 mod structured;
 
 pub mod gmsh;
+pub mod reference;
 
+pub use reference::{ReferenceCell, Simplex, Triangle};
 pub use structured::{rectangle, Diagonal};
 
 use std::collections::HashMap;
@@ -167,10 +169,11 @@ impl CellGeometry {
     }
 }
 
-/// Barycentric coordinates `(λ0, λ1, λ2)` of reference coordinates `ξ`.
+/// Barycentric coordinates `(λ0, λ1, λ2)` of reference coordinates `ξ` on the triangle
+/// ([`ReferenceCell::barycentric`] of [`Triangle`]).
 #[inline]
 pub fn barycentric(xi: [f64; 2]) -> [f64; 3] {
-    [1.0 - xi[0] - xi[1], xi[0], xi[1]]
+    Triangle::barycentric(xi)
 }
 
 /// Geometry of local facet `j` of a cell, seen from that cell.
@@ -351,9 +354,8 @@ impl Mesh {
         // Facets from sorted vertex pairs.
         let mut edges: Vec<(u64, u32, u8)> = Vec::with_capacity(cells.len() * 3);
         for (c, cell) in cells.iter().enumerate() {
-            for j in 0..3 {
-                let a = cell[(j + 1) % 3] as u64;
-                let b = cell[(j + 2) % 3] as u64;
+            for j in 0..Triangle::NUM_FACETS {
+                let [a, b] = Triangle::facet_vertices(j).map(|i| cell[i] as u64);
                 let key = a.min(b) * nv as u64 + a.max(b);
                 edges.push((key, c as u32, j as u8));
             }
@@ -445,14 +447,14 @@ impl Mesh {
             .iter()
             .zip(&cell_facets)
             .map(|(cell, cf)| {
-                std::array::from_fn(|j| {
-                    let p = vertices[cell[(j + 1) % 3] as usize];
-                    let q = vertices[cell[(j + 2) % 3] as usize];
+                Triangle::facet_array(|j| {
+                    let [a, b] = Triangle::facet_vertices(j).map(|i| cell[i]);
+                    let (p, q) = (vertices[a as usize], vertices[b as usize]);
                     let t = [q[0] - p[0], q[1] - p[1]];
                     let length = (t[0] * t[0] + t[1] * t[1]).sqrt();
                     // counter-clockwise cell: outward normal is the tangent rotated clockwise
                     let normal = [t[1] / length, -t[0] / length];
-                    let flipped = facets[cf[j] as usize].vertices[0] != cell[(j + 1) % 3];
+                    let flipped = facets[cf[j] as usize].vertices[0] != a;
                     FacetGeometry {
                         normal,
                         length,
@@ -863,7 +865,7 @@ mod tests {
         assert_eq!(m.num_facet_indices(), m.facets.len() - nb / 2);
         // neighbour across a periodic boundary
         for c in 0..m.num_cells() {
-            for j in 0..3 {
+            for j in 0..Triangle::NUM_FACETS {
                 assert!(m.neighbour(c, j).is_some());
             }
         }

@@ -2,7 +2,7 @@
 //! tracking across facet planes with periodic, closed (reflecting) and open boundaries
 //! (docs/method.md#tracking-through-the-mesh, method.md#particle-boundaries).
 
-use crate::mesh::{barycentric, Mesh};
+use crate::mesh::{barycentric, Mesh, ReferenceCell, Triangle};
 
 /// What happens to a particle path that reaches a (non-periodic) boundary side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -176,13 +176,14 @@ impl Tracker {
             // division is needed at all
             let (mut h_exit, mut rate_exit) = (1.0, 1.0);
             let mut j_exit = usize::MAX;
-            for j in 0..3 {
+            for j in 0..Triangle::NUM_FACETS {
                 let n = fg[j].normal;
                 let rate = d[0] * n[0] + d[1] * n[1];
                 if rate <= 0.0 {
                     continue;
                 }
-                let p = mesh.vertices[cv[(j + 1) % 3] as usize];
+                // a point of facet j: its first vertex
+                let p = mesh.vertices[cv[Triangle::facet_vertex(j, 0)] as usize];
                 let h = (n[0] * (p[0] - x[0]) + n[1] * (p[1] - x[1])).max(0.0);
                 if h * rate_exit < h_exit * rate {
                     h_exit = h;
