@@ -48,7 +48,7 @@ impl CellTables {
     }
     /// Physical quadrature weight `w_q |det J|` of point `q` in a cell.
     #[inline]
-    pub fn weight(&self, q: usize, g: &CellGeometry) -> f64 {
+    pub fn weight(&self, q: usize, g: &CellGeometry<2>) -> f64 {
         self.rule.weights[q] * g.det
     }
 }

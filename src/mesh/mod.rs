@@ -121,48 +121,83 @@ pub struct MeshData {
     pub periodic: Vec<PeriodicTranslation>,
 }
 
-/// Affine map `x = x0 + J ξ` of one cell from the reference triangle (0,0),(1,0),(0,1).
+/// Affine map `x = x0 + J ξ` of one cell from its reference cell, in dimension `D` (the mesh
+/// uses `D = 2`: the reference triangle (0,0),(1,0),(0,1)).
+///
+/// The maps are loops over `D` whose floating-point operations run in the order of the
+/// written-out 2D formulas (each sum starts with its first product), so `D = 2` results are
+/// bit-identical to them.
 #[derive(Clone, Copy, Debug)]
-pub struct CellGeometry {
+pub struct CellGeometry<const D: usize> {
     /// Image of the reference origin.
-    pub x0: [f64; 2],
+    pub x0: [f64; D],
     /// Jacobian `J` (row-major, `J[r][c] = ∂x_r/∂ξ_c`).
-    pub jac: [[f64; 2]; 2],
+    pub jac: [[f64; D]; D],
     /// Inverse Jacobian.
-    pub jinv: [[f64; 2]; 2],
-    /// `det J` (> 0: twice the area).
+    pub jinv: [[f64; D]; D],
+    /// `det J` (> 0: `D!` times the cell's measure; twice the area of a triangle).
     pub det: f64,
     /// Cell diameter `h_K`: the longest edge.
     pub diameter: f64,
 }
 
-impl CellGeometry {
-    /// Reference coordinates of a physical point.
+impl<const D: usize> CellGeometry<D> {
+    /// Reference coordinates of a physical point: `ξ = J⁻¹ (x − x0)`.
     #[inline]
-    pub fn to_reference(&self, x: [f64; 2]) -> [f64; 2] {
-        let d = [x[0] - self.x0[0], x[1] - self.x0[1]];
-        [
-            self.jinv[0][0] * d[0] + self.jinv[0][1] * d[1],
-            self.jinv[1][0] * d[0] + self.jinv[1][1] * d[1],
-        ]
+    pub fn to_reference(&self, x: [f64; D]) -> [f64; D] {
+        let mut d = [0.0; D];
+        for c in 0..D {
+            d[c] = x[c] - self.x0[c];
+        }
+        let mut xi = [0.0; D];
+        for r in 0..D {
+            let mut s = self.jinv[r][0] * d[0];
+            for c in 1..D {
+                s += self.jinv[r][c] * d[c];
+            }
+            xi[r] = s;
+        }
+        xi
     }
-    /// Physical coordinates of a reference point.
+    /// Physical coordinates of a reference point: `x = x0 + J ξ`.
     #[inline]
-    pub fn to_physical(&self, xi: [f64; 2]) -> [f64; 2] {
-        [
-            self.x0[0] + self.jac[0][0] * xi[0] + self.jac[0][1] * xi[1],
-            self.x0[1] + self.jac[1][0] * xi[0] + self.jac[1][1] * xi[1],
-        ]
+    pub fn to_physical(&self, xi: [f64; D]) -> [f64; D] {
+        let mut x = [0.0; D];
+        for r in 0..D {
+            let mut s = self.x0[r];
+            for c in 0..D {
+                s += self.jac[r][c] * xi[c];
+            }
+            x[r] = s;
+        }
+        x
     }
     /// Physical gradient from a reference gradient: `∇φ = J^{-T} ∇_ξ φ`.
     #[inline]
-    pub fn push_gradient(&self, g: [f64; 2]) -> [f64; 2] {
-        [
-            self.jinv[0][0] * g[0] + self.jinv[1][0] * g[1],
-            self.jinv[0][1] * g[0] + self.jinv[1][1] * g[1],
-        ]
+    pub fn push_gradient(&self, g: [f64; D]) -> [f64; D] {
+        let mut out = [0.0; D];
+        for c in 0..D {
+            let mut s = self.jinv[0][c] * g[0];
+            for r in 1..D {
+                s += self.jinv[r][c] * g[r];
+            }
+            out[c] = s;
+        }
+        out
     }
-    /// Area |K|.
+    /// Measure |K| of a simplex cell, `det J / D!`.
+    #[inline]
+    pub fn measure(&self) -> f64 {
+        let mut factorial = 1.0;
+        for k in 2..=D {
+            factorial *= k as f64;
+        }
+        self.det / factorial
+    }
+}
+
+impl CellGeometry<2> {
+    /// Area |K| (`det J / 2`, equal to [`CellGeometry::measure`] bit for bit).
     #[inline]
     pub fn area(&self) -> f64 {
         0.5 * self.det
@@ -213,7 +248,7 @@ pub struct Mesh {
     pub periodic: [bool; 2],
     /// Periodic translations that identified at least one facet pair.
     pub periodic_translations: Vec<PeriodicTranslation>,
-    geometry: Vec<CellGeometry>,
+    geometry: Vec<CellGeometry<2>>,
     facet_geometry: Vec<[FacetGeometry; 3]>,
     /// Translation applied to a point crossing facet `f` into its periodic partner.
     facet_shift: HashMap<u32, [f64; 2]>,
@@ -439,7 +474,7 @@ impl Mesh {
                 k % nv as u64
             )));
         }
-        let geometry: Vec<CellGeometry> = cells
+        let geometry: Vec<CellGeometry<2>> = cells
             .iter()
             .map(|cell| cell_geometry(&vertices, cell))
             .collect();
@@ -647,7 +682,7 @@ impl Mesh {
     }
     /// Affine geometry of cell `c`.
     #[inline]
-    pub fn cell_geometry(&self, c: usize) -> &CellGeometry {
+    pub fn cell_geometry(&self, c: usize) -> &CellGeometry<2> {
         &self.geometry[c]
     }
     /// Geometry of the three facets of cell `c` (outward normals, lengths, orientation).
@@ -785,7 +820,7 @@ fn signed_area(vertices: &[[f64; 2]], cell: &[u32; 3]) -> f64 {
     0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (r[0] - p[0]) * (q[1] - p[1]))
 }
 
-fn cell_geometry(vertices: &[[f64; 2]], cell: &[u32; 3]) -> CellGeometry {
+fn cell_geometry(vertices: &[[f64; 2]], cell: &[u32; 3]) -> CellGeometry<2> {
     let p = vertices[cell[0] as usize];
     let q = vertices[cell[1] as usize];
     let r = vertices[cell[2] as usize];
@@ -847,6 +882,41 @@ mod tests {
                 s[1] += fg.normal[1] * fg.length;
             }
             assert!(s[0].abs() < 1e-14 && s[1].abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn generic_cell_maps_equal_the_written_out_2d_formulas() {
+        let m = rectangle(
+            [[0.0, 0.0], [1.3, 0.7]],
+            [5, 3],
+            Diagonal::Crossed,
+            [false; 2],
+        )
+        .unwrap();
+        for c in 0..m.num_cells() {
+            let g = m.cell_geometry(c);
+            let (j, k, x0) = (g.jac, g.jinv, g.x0);
+            for p in [[0.1, 0.2], [0.7, 0.05], [1.0 / 3.0, 1.0 / 3.0], [0.9, -0.4]] {
+                let d = [p[0] - x0[0], p[1] - x0[1]];
+                let to_ref = [
+                    k[0][0] * d[0] + k[0][1] * d[1],
+                    k[1][0] * d[0] + k[1][1] * d[1],
+                ];
+                let to_phys = [
+                    x0[0] + j[0][0] * p[0] + j[0][1] * p[1],
+                    x0[1] + j[1][0] * p[0] + j[1][1] * p[1],
+                ];
+                let push = [
+                    k[0][0] * p[0] + k[1][0] * p[1],
+                    k[0][1] * p[0] + k[1][1] * p[1],
+                ];
+                let bits = |a: [f64; 2]| a.map(f64::to_bits);
+                assert_eq!(bits(g.to_reference(p)), bits(to_ref));
+                assert_eq!(bits(g.to_physical(p)), bits(to_phys));
+                assert_eq!(bits(g.push_gradient(p)), bits(push));
+            }
+            assert_eq!(g.measure().to_bits(), g.area().to_bits());
         }
     }
 

@@ -124,7 +124,7 @@ impl ElementTables {
 #[derive(Clone, Copy, Debug)]
 pub struct CellData<'a> {
     /// Affine geometry (`h_K = geometry.diameter`).
-    pub geometry: &'a CellGeometry,
+    pub geometry: &'a CellGeometry<2>,
     /// The three facets seen from this cell.
     pub facets: &'a [FacetGeometry; 3],
     /// `velocity_nodes[j][r]`: position in the cell's facet-velocity trace dofs of node `r`

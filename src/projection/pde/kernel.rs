@@ -81,7 +81,7 @@ pub(crate) struct Scratch {
 /// `β ∮ φ̄_r φ̄_s` (`n_F × n_F`). Allocates nothing.
 pub(crate) fn fixed_terms(
     tables: &KernelTables,
-    geo: &CellGeometry,
+    geo: &CellGeometry<2>,
     facets: &[FacetGeometry; 3],
     (beta, zeta): (f64, f64),
     out: &mut [f64],
