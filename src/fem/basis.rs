@@ -4,8 +4,32 @@
 //! `j = 0, 1, 2` (the edge from vertex `(j+1)%3` to `(j+2)%3`), its `k − 1` interior nodes in that
 //! direction; then the interior nodes. Interval nodes are `t_r = r / k`, `r = 0..=k`.
 
-/// Largest number of basis functions of a supported triangle element (`P_3`).
-pub const MAX_BASIS: usize = 10;
+use super::CellQuadrature;
+use crate::mesh::{ReferenceCell, Triangle};
+
+/// Largest number of basis functions of a supported triangle element (`P_3`): the bound of the
+/// stack arrays in the 2D kernels, [`LagrangeTriangle::MAX_BASIS`] (a P3 tetrahedron basis
+/// has its own, 20).
+pub const MAX_BASIS: usize = LagrangeTriangle::MAX_BASIS;
+
+/// A scalar basis on the reference cell [`CellBasis::Cell`] of dimension `D`: what the
+/// tabulation and the kernels need of an element, whatever its cell.
+pub trait CellBasis<const D: usize> {
+    /// The reference cell (with its quadrature rules).
+    type Cell: CellQuadrature<D>;
+    /// Largest number of basis functions of a supported degree (bound of stack arrays).
+    const MAX_BASIS: usize;
+    /// Polynomial degree.
+    fn degree(&self) -> usize;
+    /// Number of basis functions.
+    fn dim(&self) -> usize;
+    /// Reference nodes, in basis order.
+    fn nodes(&self) -> &[[f64; D]];
+    /// Values `φ_i(ξ)` into `out[..dim]`.
+    fn eval_into(&self, xi: [f64; D], out: &mut [f64]);
+    /// Reference gradients `∇_ξ φ_i(ξ)` into `out[..dim]`.
+    fn grad_into(&self, xi: [f64; D], out: &mut [[f64; D]]);
+}
 
 /// `dim P_k` on a triangle, `(k+1)(k+2)/2`.
 pub const fn dim_pk(k: usize) -> usize {
@@ -26,18 +50,20 @@ pub struct LagrangeTriangle {
 }
 
 impl LagrangeTriangle {
+    /// Largest number of basis functions of a supported degree (`P_3`: 10).
+    pub const MAX_BASIS: usize = dim_pk(3);
+
     /// The basis of degree `k` (1 ≤ k ≤ 3 are the supported cell degrees; 0 gives the constant).
     pub fn new(k: usize) -> Self {
         assert!(k <= 3, "P_k supported for k ≤ 3");
         let n = dim_pk(k);
-        let mut nodes: Vec<[f64; 2]> = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let v = Triangle::vertices();
+        let mut nodes: Vec<[f64; 2]> = v.to_vec();
         if k == 0 {
             nodes = vec![[1.0 / 3.0, 1.0 / 3.0]];
         } else {
-            let v = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
-            for j in 0..3 {
-                let a: [f64; 2] = v[(j + 1) % 3];
-                let b: [f64; 2] = v[(j + 2) % 3];
+            for j in 0..Triangle::NUM_FACETS {
+                let [a, b] = Triangle::facet_vertices(j).map(|i| v[i]);
                 for r in 1..k {
                     let t = r as f64 / k as f64;
                     nodes.push([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]);
@@ -86,7 +112,7 @@ impl LagrangeTriangle {
         self.nodes.len()
     }
 
-    fn monomials(&self, xi: [f64; 2], out: &mut [f64; MAX_BASIS]) {
+    fn monomials(&self, xi: [f64; 2], out: &mut [f64; Self::MAX_BASIS]) {
         let mut px = [1.0; 4];
         let mut py = [1.0; 4];
         for d in 1..=self.degree {
@@ -108,7 +134,7 @@ impl LagrangeTriangle {
             out[2] = xi[1];
             return;
         }
-        let mut mono = [0.0; MAX_BASIS];
+        let mut mono = [0.0; Self::MAX_BASIS];
         self.monomials(xi, &mut mono);
         for i in 0..n {
             let c = &self.coeffs[i * n..(i + 1) * n];
@@ -125,8 +151,8 @@ impl LagrangeTriangle {
             px[d] = px[d - 1] * xi[0];
             py[d] = py[d - 1] * xi[1];
         }
-        let mut dx = [0.0; MAX_BASIS];
-        let mut dy = [0.0; MAX_BASIS];
+        let mut dx = [0.0; Self::MAX_BASIS];
+        let mut dy = [0.0; Self::MAX_BASIS];
         for (m, &(a, b)) in self.exponents.iter().enumerate() {
             dx[m] = if a > 0 {
                 a as f64 * px[a - 1] * py[b]
@@ -145,6 +171,31 @@ impl LagrangeTriangle {
             let gy: f64 = c.iter().zip(&dy[..n]).map(|(a, b)| a * b).sum();
             out[i] = [gx, gy];
         }
+    }
+}
+
+impl CellBasis<2> for LagrangeTriangle {
+    type Cell = Triangle;
+    const MAX_BASIS: usize = LagrangeTriangle::MAX_BASIS;
+    #[inline]
+    fn degree(&self) -> usize {
+        self.degree
+    }
+    #[inline]
+    fn dim(&self) -> usize {
+        LagrangeTriangle::dim(self)
+    }
+    #[inline]
+    fn nodes(&self) -> &[[f64; 2]] {
+        &self.nodes
+    }
+    #[inline]
+    fn eval_into(&self, xi: [f64; 2], out: &mut [f64]) {
+        LagrangeTriangle::eval_into(self, xi, out)
+    }
+    #[inline]
+    fn grad_into(&self, xi: [f64; 2], out: &mut [[f64; 2]]) {
+        LagrangeTriangle::grad_into(self, xi, out)
     }
 }
 

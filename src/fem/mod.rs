@@ -8,9 +8,9 @@ pub mod reduce;
 pub mod tables;
 pub mod trace;
 
-pub use basis::{dim_pk, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
+pub use basis::{dim_pk, CellBasis, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
 pub use field::DgField;
-pub use quadrature::{gauss_legendre, IntervalRule, TriangleRule};
+pub use quadrature::{gauss_legendre, CellQuadrature, CellRule, IntervalRule, TriangleRule};
 pub use reduce::{cell_sum, cell_sum2};
 pub use tables::{CellTables, FacetTables};
 pub use trace::{TraceKind, TraceSpace};

@@ -1,7 +1,11 @@
-//! Gauss quadrature on the unit interval and on the reference triangle (0,0),(1,0),(0,1).
+//! Gauss quadrature on the unit interval and on reference cells: a [`CellRule<D>`] comes from
+//! the cell's [`CellQuadrature`] implementation (the reference triangle (0,0),(1,0),(0,1)
+//! today; a tetrahedron rule is added as another implementation).
 //!
 //! Triangle rules are collapsed (Duffy) tensor Gauss–Legendre rules: exact for every polynomial
 //! of total degree `≤ degree`, for any degree.
+
+use crate::mesh::{ReferenceCell, Triangle};
 
 /// Gauss–Legendre rule with `n` points on `[0, 1]` (weights sum to 1); exact to degree `2n − 1`.
 pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
@@ -51,20 +55,29 @@ impl IntervalRule {
     }
 }
 
-/// Quadrature on the reference triangle (weights sum to 1/2).
+/// Quadrature on a reference cell of dimension `D` (weights sum to the reference measure,
+/// `1/D!` on a simplex).
 #[derive(Clone, Debug)]
-pub struct TriangleRule {
+pub struct CellRule<const D: usize> {
     /// Reference points.
-    pub points: Vec<[f64; 2]>,
-    /// Weights (sum 1/2).
+    pub points: Vec<[f64; D]>,
+    /// Weights (sum: the reference cell's measure, 1/2 on the triangle).
     pub weights: Vec<f64>,
     /// Degree of exactness.
     pub degree: usize,
 }
 
-impl TriangleRule {
-    /// Rule exact for polynomials of total degree `≤ degree`.
-    pub fn new(degree: usize) -> Self {
+/// Quadrature on the reference triangle (weights sum to 1/2).
+pub type TriangleRule = CellRule<2>;
+
+/// A reference cell with quadrature rules of any degree of exactness.
+pub trait CellQuadrature<const D: usize>: ReferenceCell<D> {
+    /// A rule exact for polynomials of total degree `≤ degree`.
+    fn rule(degree: usize) -> CellRule<D>;
+}
+
+impl CellQuadrature<2> for Triangle {
+    fn rule(degree: usize) -> CellRule<2> {
         // x = u, y = (1-u) v, dx dy = (1-u) du dv: degree+1 in u, degree in v.
         let (pu, wu) = gauss_legendre((degree + 3) / 2);
         let (pv, wv) = gauss_legendre((degree + 2) / 2);
@@ -76,11 +89,25 @@ impl TriangleRule {
                 weights.push(a * b * (1.0 - u));
             }
         }
-        TriangleRule {
+        CellRule {
             points,
             weights,
             degree,
         }
+    }
+}
+
+impl<const D: usize> CellRule<D> {
+    /// The rule of cell type `C` exact for polynomials of total degree `≤ degree`.
+    pub fn on<C: CellQuadrature<D>>(degree: usize) -> Self {
+        C::rule(degree)
+    }
+}
+
+impl CellRule<2> {
+    /// The triangle rule exact for polynomials of total degree `≤ degree`.
+    pub fn new(degree: usize) -> Self {
+        Triangle::rule(degree)
     }
 }
 

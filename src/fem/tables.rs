@@ -1,8 +1,10 @@
 //! Basis tabulations at quadrature points, built once per (element, rule) and shared by every
 //! cell kernel (docs/method.md#quadrature).
 
-use super::{IntervalRule, LagrangeInterval, LagrangeTriangle, TriangleRule};
-use crate::mesh::{CellGeometry, FacetGeometry};
+use super::{
+    CellBasis, CellQuadrature, IntervalRule, LagrangeInterval, LagrangeTriangle, TriangleRule,
+};
+use crate::mesh::{CellGeometry, FacetGeometry, ReferenceCell, Triangle};
 
 /// Values and reference gradients of a triangle basis at the points of a triangle rule.
 #[derive(Clone, Debug)]
@@ -18,9 +20,9 @@ pub struct CellTables {
 }
 
 impl CellTables {
-    /// Tabulates `basis` at the points of the triangle rule of degree `degree`.
-    pub fn new(basis: &LagrangeTriangle, degree: usize) -> Self {
-        let rule = TriangleRule::new(degree);
+    /// Tabulates `basis` at the points of its cell's rule of degree `degree`.
+    pub fn new<B: CellBasis<2>>(basis: &B, degree: usize) -> Self {
+        let rule = B::Cell::rule(degree);
         let n = basis.dim();
         let nq = rule.points.len();
         let mut phi = vec![0.0; nq * n];
@@ -76,8 +78,6 @@ pub struct FacetTables {
     points: [Vec<[f64; 2]>; 6],
 }
 
-const REF_VERTICES: [[f64; 2]; 3] = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
-
 impl FacetTables {
     /// Tabulates `cell` and `facet` bases at the interval rule of degree `degree`.
     pub fn new(cell: &LagrangeTriangle, facet: LagrangeInterval, degree: usize) -> Self {
@@ -92,9 +92,10 @@ impl FacetTables {
         let mut cell_phi: [Vec<f64>; 6] = Default::default();
         let mut cell_dphi: [Vec<[f64; 2]>; 6] = Default::default();
         let mut points: [Vec<[f64; 2]>; 6] = Default::default();
-        for j in 0..3 {
+        let v = Triangle::vertices();
+        for j in 0..Triangle::NUM_FACETS {
             for flipped in 0..2 {
-                let (mut a, mut b) = (REF_VERTICES[(j + 1) % 3], REF_VERTICES[(j + 2) % 3]);
+                let [mut a, mut b] = Triangle::facet_vertices(j).map(|i| v[i]);
                 if flipped == 1 {
                     std::mem::swap(&mut a, &mut b);
                 }
