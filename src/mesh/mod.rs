@@ -422,7 +422,7 @@ impl Mesh {
             } else {
                 (b, a)
             };
-            while next_tag < tag_keys.len() && tag_keys[next_tag].0 < key {
+            if next_tag < tag_keys.len() && tag_keys[next_tag].0 < key {
                 let (k, _) = tag_keys[next_tag];
                 return Err(MeshError::Invalid(format!(
                     "tagged facet ({}, {}) is not an edge of the cells",
