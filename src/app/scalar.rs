@@ -63,7 +63,7 @@ fn exact_scalar(
 /// Builds the scalar transport state of a case: mesh, `ψ_h^0` (nodal interpolant), particles
 /// carrying `ψ_h^0` evaluated in their host cell (validation.md#translating-pulse-table-1), tracker and projection.
 pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
-    let mesh = std::sync::Arc::unwrap_or_clone(config.mesh.build().map_err(AppError::Setup)?);
+    let mesh = config.mesh.build().map_err(AppError::Setup)?;
     let k = config.discretisation.k;
     let basis = LagrangeTriangle::new(k);
     let exact = exact_scalar(config, mesh.domain);

@@ -67,7 +67,7 @@ fn stokes_boundaries(config: &CaseConfig, mesh: &crate::mesh::Mesh) -> BoundaryC
 /// Builds the initial two-phase state of a case (method.md#initial-state): particles with `ρ_p` by side of the
 /// interface and `u_p = 0`, `ρ_h^0` by (bounded) ℓ² projection, all velocities zero.
 pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
-    let mesh = std::sync::Arc::unwrap_or_clone(config.mesh.build().map_err(AppError::Setup)?);
+    let mesh = config.mesh.build().map_err(AppError::Setup)?;
     let k = config.discretisation.k;
     let fluid = config.fluid.as_ref().expect("validated");
     let iface = config.interface.as_ref().expect("validated");

@@ -13,8 +13,8 @@ use std::time::Instant;
 
 /// State of a scalar transport run with a constant advective velocity.
 pub struct ScalarTransport {
-    /// The mesh.
-    pub mesh: Mesh,
+    /// The mesh (shared with the case that loaded it, so a Gmsh mesh is held once).
+    pub mesh: std::sync::Arc<Mesh>,
     /// Particle tracking.
     pub tracker: Tracker,
     /// The particles.
@@ -64,7 +64,7 @@ impl ScalarTransport {
     /// Sets up the run: `psi` is `ψ_h^0`, `particles` carry `ψ_p` in property `value`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        mesh: Mesh,
+        mesh: std::sync::Arc<Mesh>,
         tracker: Tracker,
         particles: Particles,
         value: PropertyId,

@@ -153,8 +153,8 @@ pub struct TwoPhaseReport {
 
 /// Two-phase solver state: mesh, particles, mesh fields and the reusable solvers.
 pub struct TwoPhase {
-    /// The mesh.
-    pub mesh: Mesh,
+    /// The mesh (shared with the case that loaded it, so a Gmsh mesh is held once).
+    pub mesh: std::sync::Arc<Mesh>,
     /// Particle tracking.
     pub tracker: Tracker,
     /// Particles (sorted by cell).
@@ -183,7 +183,7 @@ impl TwoPhase {
     /// Builds the solver. `state` holds the initial mesh fields (method.md#initial-state: `ρ_h^0`, all velocities 0).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        mesh: Mesh,
+        mesh: std::sync::Arc<Mesh>,
         tracker: Tracker,
         particles: Particles,
         slots: ParticleSlots,
