@@ -17,8 +17,8 @@ use pmflow::stokes::diagnostics::{
     boundary_normal_leak, divergence_max, normal_jump_max, pressure_l2_error, velocity_l2_error,
 };
 use pmflow::stokes::{
-    constant_field, manufactured, BoundaryConditions, StokesInputs, StokesParameters, StokesSolver,
-    WallCondition,
+    constant_field, manufactured, BoundaryConditions, StokesInputs, StokesParameters,
+    StokesSolution, StokesSolver, WallCondition,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -153,27 +153,34 @@ fn inclined_free_slip_channel_is_exact_for_k2() {
         [u * c, u * s]
     };
     let exact_p = move |x: [f64; 2]| -8.0 * (along(x) - 1.0);
-    let bcs = BoundaryConditions::none()
-        .with("axis", WallCondition::FreeSlip)
-        .with("wall", WallCondition::NoSlip)
-        .with("inlet", WallCondition::Velocity)
-        .with("outlet", WallCondition::Velocity)
-        .with_velocity(Arc::new(exact_u));
-    let mut solver = StokesSolver::new(&mesh, StokesParameters::new(2), &bcs).unwrap();
-    assert!(!solver.boundary().rotated.is_empty());
-    let one = constant_field(&mesh, 1.0);
-    let sol = solver
-        .solve(
-            &mesh,
-            &StokesInputs {
-                density: &one,
-                viscosity: &one,
-                time_step: None,
-                gravity: [0.0, 0.0],
-                force: None,
-            },
-        )
-        .unwrap();
+    // the channel with `axis_condition` on its axis, ρ = μ = 1, no body force
+    let solve = |axis_condition: WallCondition, params: StokesParameters| -> StokesSolution {
+        let bcs = BoundaryConditions::none()
+            .with("axis", axis_condition)
+            .with("wall", WallCondition::NoSlip)
+            .with("inlet", WallCondition::Velocity)
+            .with("outlet", WallCondition::Velocity)
+            .with_velocity(Arc::new(exact_u));
+        let mut solver = StokesSolver::new(&mesh, params, &bcs).unwrap();
+        assert_eq!(
+            solver.boundary().rotated.is_empty(),
+            axis_condition != WallCondition::FreeSlip
+        );
+        let one = constant_field(&mesh, 1.0);
+        solver
+            .solve(
+                &mesh,
+                &StokesInputs {
+                    density: &one,
+                    viscosity: &one,
+                    time_step: None,
+                    gravity: [0.0, 0.0],
+                    force: None,
+                },
+            )
+            .unwrap()
+    };
+    let sol = solve(WallCondition::FreeSlip, StokesParameters::new(2));
     let eu = velocity_l2_error(&mesh, &sol.velocity, exact_u);
     let ep = pressure_l2_error(&mesh, &sol.pressure, exact_p);
     let div = divergence_max(&mesh, &sol.velocity);
@@ -194,27 +201,9 @@ fn inclined_free_slip_channel_is_exact_for_k2() {
     // The penalty variant is not exact: its error is O(1/P_fs) (docs/method.md). On an inclined
     // wall the penalty couples both components of a node with weight P_fs/h, so the default
     // P_fs = 1e12 leaves the direct solve short of its residual tolerance; P_fs = 1e6 here.
-    let penalty = BoundaryConditions::none()
-        .with("axis", WallCondition::FreeSlipPenalty)
-        .with("wall", WallCondition::NoSlip)
-        .with("inlet", WallCondition::Velocity)
-        .with("outlet", WallCondition::Velocity)
-        .with_velocity(Arc::new(exact_u));
     let mut params = StokesParameters::new(2);
     params.free_slip_penalty = 1e6;
-    let mut solver = StokesSolver::new(&mesh, params, &penalty).unwrap();
-    let sol: pmflow::stokes::StokesSolution = solver
-        .solve(
-            &mesh,
-            &StokesInputs {
-                density: &one,
-                viscosity: &one,
-                time_step: None,
-                gravity: [0.0, 0.0],
-                force: None,
-            },
-        )
-        .unwrap();
+    let sol = solve(WallCondition::FreeSlipPenalty, params);
     let eu_penalty = velocity_l2_error(&mesh, &sol.velocity, exact_u);
     println!("penalty free slip (P_fs = 1e6): ‖u − u_h‖ = {eu_penalty:e}");
     assert!(

@@ -350,14 +350,7 @@ impl GmshMesh {
 }
 
 fn bounding_scale(vertices: &[[f64; 2]]) -> f64 {
-    let mut lo = [f64::INFINITY; 2];
-    let mut hi = [f64::NEG_INFINITY; 2];
-    for v in vertices {
-        for a in 0..2 {
-            lo[a] = lo[a].min(v[a]);
-            hi[a] = hi[a].max(v[a]);
-        }
-    }
+    let [lo, hi] = super::bounding_box(vertices);
     (hi[0] - lo[0]).max(hi[1] - lo[1])
 }
 

@@ -784,7 +784,8 @@ pub fn box_translations(domain: [[f64; 2]; 2], periodic: [bool; 2]) -> Vec<Perio
         .collect()
 }
 
-fn bounding_box(vertices: &[[f64; 2]]) -> [[f64; 2]; 2] {
+/// Axis-aligned bounding box `[lo, hi]` of a point set.
+pub(crate) fn bounding_box(vertices: &[[f64; 2]]) -> [[f64; 2]; 2] {
     let mut lo = [f64::INFINITY; 2];
     let mut hi = [f64::NEG_INFINITY; 2];
     for v in vertices {
