@@ -375,6 +375,22 @@ fn case_file_mesh_and_boundary_checks() {
         .replace("file = ", "cells = [4, 4]\nfile = ");
     let p = write_case(&dir, "both.toml", &text);
     check(&p, &["mesh.cells", "mesh.file"]);
+    // boundary facets in no physical curve: the bottom curve of the unit square loses its group
+    let square = std::fs::read_to_string(data("square_unstructured_1.msh")).unwrap();
+    let untagged = square.replacen(
+        "\n1 0 0 0 1 0 0 1 1 2 1 -2 \n",
+        "\n1 0 0 0 1 0 0 0 2 1 -2 \n",
+        1,
+    );
+    assert_ne!(untagged, square, "the fixture's $Entities line changed");
+    let bare = dir.join("bare.msh");
+    std::fs::write(&bare, untagged).unwrap();
+    let p = case(
+        "untagged.toml",
+        bare.to_str().unwrap(),
+        "wall = \"no_slip\"",
+    );
+    check(&p, &["mesh.file", "no physical curve"]);
     // a structured case naming a side that does not exist
     let (code, err) = run(&[
         "check",
