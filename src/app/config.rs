@@ -832,24 +832,19 @@ fn check_boundaries(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
                     Some(_) => {}
                 }
             }
-            let missing: Vec<String> = summary
+            let missing: Vec<&str> = summary
                 .iter()
                 .filter(|t| t.exterior > 0 && !names.contains_key(&t.name))
-                .map(|t| format!("`{}`", t.name))
+                .map(|t| t.name.as_str())
                 .collect();
-            if !missing.is_empty() {
+            if let Some(first) = missing.first() {
+                let list: Vec<String> = missing.iter().map(|n| format!("`{n}`")).collect();
                 return Err(invalid(
                     "boundaries".into(),
                     format!(
                         "no condition for the boundary tag(s) {} (e.g. {} = \"no_slip\")",
-                        missing.join(", "),
-                        toml_key(
-                            &summary
-                                .iter()
-                                .find(|t| t.exterior > 0 && !names.contains_key(&t.name))
-                                .expect("nonempty")
-                                .name
-                        )
+                        list.join(", "),
+                        toml_key(first)
                     ),
                 ));
             }
@@ -890,7 +885,7 @@ fn check_boundaries(path: &Path, c: &CaseConfig) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// A boundary tag of a mesh with its counts of exterior and periodic facets.
+/// A boundary tag of a mesh with its count of exterior (non-periodic) facets.
 struct BoundaryTag {
     name: String,
     exterior: usize,

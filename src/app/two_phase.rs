@@ -38,7 +38,7 @@ pub const TWO_PHASE_COLUMNS: [&str; 14] = [
 
 /// The Stokes boundary conditions of a case: `[boundaries]` by tag name; on a structured
 /// mesh the non-periodic sides default to no-slip and the periodic ones are `Periodic`.
-fn stokes_boundaries(config: &CaseConfig, mesh: &crate::mesh::Mesh) -> BoundaryConditions {
+fn stokes_boundaries(config: &CaseConfig) -> BoundaryConditions {
     let mut bcs = BoundaryConditions::none();
     if let Some(st) = config.mesh.structured() {
         for side in Side::ALL {
@@ -60,7 +60,6 @@ fn stokes_boundaries(config: &CaseConfig, mesh: &crate::mesh::Mesh) -> BoundaryC
             },
         );
     }
-    let _ = mesh;
     bcs
 }
 
@@ -113,7 +112,7 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         InitialDensity::L2 => project_l2(&mesh, &basis, &view),
     }
     .map_err(|e| AppError::Setup(format!("initial density: {e}")))?;
-    let bcs = stokes_boundaries(config, &mesh);
+    let bcs = stokes_boundaries(config);
     let mut sp = StokesParameters::new(k).with_facet_velocity(match config.stokes.facet_velocity {
         FacetVelocity::Continuous => TraceKind::Continuous,
         FacetVelocity::Discontinuous => TraceKind::Discontinuous,

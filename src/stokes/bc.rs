@@ -428,7 +428,7 @@ fn known_boundaries(mesh: &Mesh) -> String {
     for (f, facet) in mesh.facets.iter().enumerate() {
         if let Some(t) = facet.tag {
             let name = mesh.facet_tags[t as usize].name.as_str();
-            if facet.cells[1] == u32::MAX && !names.contains(&name) && mesh.is_exterior(f) {
+            if mesh.is_exterior(f) && !names.contains(&name) {
                 names.push(name);
             }
         }
