@@ -5,7 +5,7 @@
 use super::locate::{LocateError, TrackResult, Tracker};
 use super::store::Particles;
 use crate::fem::{DgField, LagrangeTriangle};
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, ReferenceCell};
 use rayon::prelude::*;
 
 /// An explicit Runge–Kutta method as data.
@@ -44,19 +44,19 @@ impl ButcherTableau {
     }
 }
 
-/// A velocity field that can be evaluated in a given host cell.
-pub trait VelocityField: Sync {
+/// A velocity field in dimension `D` that can be evaluated in a given host cell.
+pub trait VelocityField<const D: usize = 2>: Sync {
     /// Velocity at `x` using the representation of cell `cell`.
-    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2];
+    fn velocity(&self, cell: usize, x: [f64; D]) -> [f64; D];
 }
 
 /// A spatially constant velocity.
 #[derive(Clone, Copy, Debug)]
-pub struct ConstantVelocity(pub [f64; 2]);
+pub struct ConstantVelocity<const D: usize = 2>(pub [f64; D]);
 
-impl VelocityField for ConstantVelocity {
+impl<const D: usize> VelocityField<D> for ConstantVelocity<D> {
     #[inline]
-    fn velocity(&self, _cell: usize, _x: [f64; 2]) -> [f64; 2] {
+    fn velocity(&self, _cell: usize, _x: [f64; D]) -> [f64; D] {
         self.0
     }
 }
@@ -167,21 +167,25 @@ pub struct AdvectReport {
     pub escaped: usize,
 }
 
-/// Advects all particles over `dt` with `tableau` through `velocity`, tracking host cells, then
+/// Advects all particles over `dt` with `tableau` through `velocity` (in any dimension `D`),
+/// tracking host cells, then
 /// removes escaped particles and regroups them by cell ([`Particles::group_by_cell`]: an index,
 /// no particle data moves; time loops re-sort the arrays now and then for locality,
 /// [`Particles::resort_on_schedule`]).
 ///
 /// # Errors
 /// A particle whose path cannot be tracked and whose end point lies outside the mesh.
-pub fn advect<V: VelocityField>(
-    mesh: &Mesh,
-    tracker: &Tracker,
-    particles: &mut Particles,
+pub fn advect<const D: usize, C: ReferenceCell<D>, V: VelocityField<D>>(
+    mesh: &Mesh<D, C>,
+    tracker: &Tracker<D>,
+    particles: &mut Particles<D>,
     velocity: &V,
     dt: f64,
     tableau: &ButcherTableau,
-) -> Result<AdvectReport, LocateError> {
+) -> Result<AdvectReport, LocateError>
+where
+    Mesh<D, C>: Sync,
+{
     let ns = tableau.stages();
     let mut escaped = vec![false; particles.len()];
     let (xs, cells) = particles.positions_mut();
@@ -192,20 +196,20 @@ pub fn advect<V: VelocityField>(
         .try_for_each(|(p, ((x, cell), gone))| {
             let x0 = *x;
             let c0 = *cell as usize;
-            let lost = |d: [f64; 2]| LocateError {
+            let lost = |d: [f64; D]| LocateError {
                 particle: p,
-                x: x0[0] + d[0],
-                y: x0[1] + d[1],
+                position: (0..D).map(|a| x0[a] + d[a]).collect(),
             };
-            let mut k = [[0.0f64; 2]; 4];
+            let mut k = [[0.0f64; D]; 4];
             let mut c_stage = c0;
             let mut x_stage = x0;
             for s in 0..ns {
                 if s > 0 {
-                    let mut disp = [0.0; 2];
+                    let mut disp = [0.0; D];
                     for (j, a) in tableau.a[s].iter().enumerate() {
-                        disp[0] += dt * a * k[j][0];
-                        disp[1] += dt * a * k[j][1];
+                        for (dd, kk) in disp.iter_mut().zip(&k[j]) {
+                            *dd += dt * a * kk;
+                        }
                     }
                     match tracker.track(mesh, c0, x0, disp) {
                         TrackResult::Inside { cell, x } => {
@@ -221,10 +225,11 @@ pub fn advect<V: VelocityField>(
                 }
                 k[s] = velocity.velocity(c_stage, x_stage);
             }
-            let mut disp = [0.0; 2];
+            let mut disp = [0.0; D];
             for (j, b) in tableau.b.iter().enumerate() {
-                disp[0] += dt * b * k[j][0];
-                disp[1] += dt * b * k[j][1];
+                for (dd, kk) in disp.iter_mut().zip(&k[j]) {
+                    *dd += dt * b * kk;
+                }
             }
             match tracker.track(mesh, c0, x0, disp) {
                 TrackResult::Inside { cell: c, x: xe } => {

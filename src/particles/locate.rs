@@ -2,7 +2,7 @@
 //! tracking across facet planes with periodic, closed (reflecting) and open boundaries
 //! (docs/method.md#tracking-through-the-mesh, method.md#particle-boundaries).
 
-use crate::mesh::{barycentric, Mesh, ReferenceCell, Triangle};
+use crate::mesh::{Mesh, ReferenceCell};
 
 /// What happens to a particle path that reaches a (non-periodic) boundary side.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -16,22 +16,29 @@ pub enum ParticleBoundary {
 
 /// A particle that could not be located.
 #[derive(Debug, Clone, thiserror::Error)]
-#[error("particle {particle} at ({x:.6e}, {y:.6e}) could not be located in the mesh")]
+#[error(
+    "particle {particle} at ({}) could not be located in the mesh",
+    format_point(position)
+)]
 pub struct LocateError {
     /// Particle index.
     pub particle: usize,
-    /// Position x.
-    pub x: f64,
-    /// Position y.
-    pub y: f64,
+    /// The position that lies outside the mesh (one entry per coordinate).
+    pub position: Vec<f64>,
 }
 
-/// Uniform grid over the domain; each bin lists the cells whose bounding box overlaps it.
+fn format_point(x: &[f64]) -> String {
+    let parts: Vec<String> = x.iter().map(|v| format!("{v:.6e}")).collect();
+    parts.join(", ")
+}
+
+/// Uniform grid over the domain of a `D`-dimensional mesh; each bin lists the cells whose
+/// bounding box overlaps it.
 #[derive(Clone, Debug)]
-pub struct CellLocator {
-    origin: [f64; 2],
-    inv_h: [f64; 2],
-    bins: [usize; 2],
+pub struct CellLocator<const D: usize = 2> {
+    origin: [f64; D],
+    inv_h: [f64; D],
+    bins: [usize; D],
     offsets: Vec<u32>,
     cells: Vec<u32>,
 }
@@ -39,35 +46,70 @@ pub struct CellLocator {
 /// Barycentric tolerance for "inside a cell".
 const INSIDE_TOL: f64 = 1e-12;
 
-impl CellLocator {
+/// Bin counts with about `nc` bins of about equal extent in every direction over a box of
+/// edge lengths `len`: from the last axis down, `b_a = ⌈(r / Π_{i<a} (len_i / len_a))^{1/(a+1)}⌉`
+/// with `r` the bins left to share, `b_0 = ⌈r⌉` (in 2D: `b_y = ⌈√(nc / aspect)⌉`,
+/// `b_x = ⌈nc / b_y⌉`).
+fn bin_counts<const D: usize>(nc: f64, len: [f64; D]) -> [usize; D] {
+    let mut bins = [1usize; D];
+    let mut r = nc;
+    for a in (1..D).rev() {
+        let mut ratio = 1.0;
+        for l in &len[..a] {
+            ratio *= l / len[a];
+        }
+        let share = r / ratio;
+        let root = match a + 1 {
+            2 => share.sqrt(),
+            3 => share.cbrt(),
+            e => share.powf(1.0 / e as f64),
+        };
+        bins[a] = (root.ceil() as usize).max(1);
+        r /= bins[a] as f64;
+    }
+    bins[0] = (r.ceil() as usize).max(1);
+    bins
+}
+
+impl<const D: usize> CellLocator<D> {
     /// Builds the grid with about one cell per bin.
-    pub fn new(mesh: &Mesh) -> Self {
+    pub fn new<C: ReferenceCell<D>>(mesh: &Mesh<D, C>) -> Self {
         let [lo, hi] = mesh.domain;
         let nc = mesh.num_cells().max(1) as f64;
-        let aspect = (hi[0] - lo[0]) / (hi[1] - lo[1]);
-        let by = ((nc / aspect).sqrt().ceil() as usize).max(1);
-        let bx = ((nc / by as f64).ceil() as usize).max(1);
-        let bins = [bx, by];
-        let inv_h = [bx as f64 / (hi[0] - lo[0]), by as f64 / (hi[1] - lo[1])];
+        let len: [f64; D] = std::array::from_fn(|a| hi[a] - lo[a]);
+        let bins = bin_counts(nc, len);
+        let inv_h: [f64; D] = std::array::from_fn(|a| bins[a] as f64 / len[a]);
         let bin_of = |x: f64, a: usize| -> usize {
             (((x - lo[a]) * inv_h[a]).floor().max(0.0) as usize).min(bins[a] - 1)
         };
-        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); bx * by];
+        let total: usize = bins.iter().product();
+        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); total];
+        let eps = 1e-9 * len.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         for (c, cell) in mesh.cells.iter().enumerate() {
-            let mut blo = [f64::INFINITY; 2];
-            let mut bhi = [f64::NEG_INFINITY; 2];
-            for &v in cell {
+            let mut blo = [f64::INFINITY; D];
+            let mut bhi = [f64::NEG_INFINITY; D];
+            for &v in cell.as_ref() {
                 let p = mesh.vertices[v as usize];
-                for a in 0..2 {
+                for a in 0..D {
                     blo[a] = blo[a].min(p[a]);
                     bhi[a] = bhi[a].max(p[a]);
                 }
             }
-            let eps = 1e-9 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
-            for j in bin_of(blo[1] - eps, 1)..=bin_of(bhi[1] + eps, 1) {
-                for i in bin_of(blo[0] - eps, 0)..=bin_of(bhi[0] + eps, 0) {
-                    lists[j * bx + i].push(c as u32);
+            let first: [usize; D] = std::array::from_fn(|a| bin_of(blo[a] - eps, a));
+            let last: [usize; D] = std::array::from_fn(|a| bin_of(bhi[a] + eps, a));
+            // every bin of the box first..=last (axis 0 fastest)
+            let mut b = first;
+            loop {
+                lists[Self::flat(&bins, b)].push(c as u32);
+                let mut a = 0;
+                while a < D && b[a] == last[a] {
+                    b[a] = first[a];
+                    a += 1;
                 }
+                if a == D {
+                    break;
+                }
+                b[a] += 1;
             }
         }
         let mut offsets = vec![0u32];
@@ -85,22 +127,33 @@ impl CellLocator {
         }
     }
 
+    /// Flat index of bin `b` (axis 0 fastest).
+    #[inline]
+    fn flat(bins: &[usize; D], b: [usize; D]) -> usize {
+        let mut i = 0;
+        for a in (0..D).rev() {
+            i = i * bins[a] + b[a];
+        }
+        i
+    }
+
     /// A cell containing `x` (within a small tolerance), or `None` outside the mesh.
-    pub fn find(&self, mesh: &Mesh, x: [f64; 2]) -> Option<usize> {
-        let mut b = [0usize; 2];
-        for a in 0..2 {
+    pub fn find<C: ReferenceCell<D>>(&self, mesh: &Mesh<D, C>, x: [f64; D]) -> Option<usize> {
+        let mut b = [0usize; D];
+        for a in 0..D {
             let f = ((x[a] - self.origin[a]) * self.inv_h[a]).floor();
             if f < -1.0 || f > self.bins[a] as f64 {
                 return None;
             }
             b[a] = (f.max(0.0) as usize).min(self.bins[a] - 1);
         }
-        let bin = b[1] * self.bins[0] + b[0];
+        let bin = Self::flat(&self.bins, b);
         let mut best = None;
         let mut best_min = f64::NEG_INFINITY;
         for &c in &self.cells[self.offsets[bin] as usize..self.offsets[bin + 1] as usize] {
-            let l = barycentric(mesh.cell_geometry(c as usize).to_reference(x));
-            let m = l[0].min(l[1]).min(l[2]);
+            let l = C::barycentric(mesh.cell_geometry(c as usize).to_reference(x));
+            let l = l.as_ref();
+            let m = l[1..].iter().fold(l[0], |m, v| m.min(*v));
             if m >= 0.0 {
                 return Some(c as usize);
             }
@@ -117,11 +170,11 @@ impl CellLocator {
     }
 }
 
-/// Straight-path particle tracking through the mesh.
+/// Straight-path particle tracking through a `D`-dimensional mesh.
 #[derive(Clone, Debug)]
-pub struct Tracker {
+pub struct Tracker<const D: usize = 2> {
     /// Global-search fallback.
-    pub locator: CellLocator,
+    pub locator: CellLocator<D>,
     /// Behaviour at the boundary facets of each facet tag (index into `Mesh::facet_tags`;
     /// tags beyond the list and untagged facets are closed).
     pub boundaries: Vec<ParticleBoundary>,
@@ -129,13 +182,13 @@ pub struct Tracker {
 
 /// Result of tracking one path.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum TrackResult {
+pub enum TrackResult<const D: usize = 2> {
     /// The end point and its host cell.
     Inside {
         /// Host cell.
         cell: usize,
         /// End position.
-        x: [f64; 2],
+        x: [f64; D],
     },
     /// The path left through an open boundary.
     Escaped,
@@ -143,10 +196,21 @@ pub enum TrackResult {
     Lost,
 }
 
-impl Tracker {
+/// `a · b`, summed in coordinate order (in 2D `a₀b₀ + a₁b₁`).
+#[inline(always)]
+fn dot<const D: usize>(a: [f64; D], b: [f64; D]) -> f64 {
+    let mut s = a[0] * b[0];
+    for i in 1..D {
+        s += a[i] * b[i];
+    }
+    s
+}
+
+impl<const D: usize> Tracker<D> {
     /// A tracker with the given boundary behaviour per facet tag (index into
-    /// `Mesh::facet_tags`; for a structured mesh the order left, right, bottom, top).
-    pub fn new(mesh: &Mesh, boundaries: &[ParticleBoundary]) -> Self {
+    /// `Mesh::facet_tags`; for a structured mesh the order of its side tags, e.g. left, right,
+    /// bottom, top).
+    pub fn new<C: ReferenceCell<D>>(mesh: &Mesh<D, C>, boundaries: &[ParticleBoundary]) -> Self {
         Tracker {
             locator: CellLocator::new(mesh),
             boundaries: boundaries.to_vec(),
@@ -155,17 +219,18 @@ impl Tracker {
 
     /// Moves a point from `x` (in the closure of `cell`) along the straight displacement `d`,
     /// crossing facets: interior facets change the host cell, periodic facets also translate
-    /// the point, closed walls reflect the remaining displacement and open walls end the path.
-    pub fn track(
+    /// the point, closed walls reflect the remaining displacement across the facet's plane
+    /// (any orientation) and open walls end the path.
+    pub fn track<C: ReferenceCell<D>>(
         &self,
-        mesh: &Mesh,
+        mesh: &Mesh<D, C>,
         mut cell: usize,
-        mut x: [f64; 2],
-        mut d: [f64; 2],
-    ) -> TrackResult {
+        mut x: [f64; D],
+        mut d: [f64; D],
+    ) -> TrackResult<D> {
         const MAX_CROSSINGS: usize = 10_000;
         for _ in 0..MAX_CROSSINGS {
-            if d[0] == 0.0 && d[1] == 0.0 {
+            if d.iter().all(|v| *v == 0.0) {
                 return TrackResult::Inside { cell, x };
             }
             // fraction t of the remaining displacement at which each facet plane is reached
@@ -176,15 +241,15 @@ impl Tracker {
             // division is needed at all
             let (mut h_exit, mut rate_exit) = (1.0, 1.0);
             let mut j_exit = usize::MAX;
-            for j in 0..Triangle::NUM_FACETS {
+            for j in 0..C::NUM_FACETS {
                 let n = fg[j].normal;
-                let rate = d[0] * n[0] + d[1] * n[1];
+                let rate = dot(d, n);
                 if rate <= 0.0 {
                     continue;
                 }
                 // a point of facet j: its first vertex
-                let p = mesh.vertices[cv[Triangle::facet_vertex(j, 0)] as usize];
-                let h = (n[0] * (p[0] - x[0]) + n[1] * (p[1] - x[1])).max(0.0);
+                let p = mesh.vertices[cv[C::facet_vertices(j)[0]] as usize];
+                let h = dot(n, std::array::from_fn(|a| p[a] - x[a])).max(0.0);
                 if h * rate_exit < h_exit * rate {
                     h_exit = h;
                     rate_exit = rate;
@@ -192,16 +257,16 @@ impl Tracker {
                 }
             }
             if j_exit == usize::MAX {
-                let x_end = [x[0] + d[0], x[1] + d[1]];
+                let x_end = std::array::from_fn(|a| x[a] + d[a]);
                 return TrackResult::Inside { cell, x: x_end };
             }
             let t_exit = (h_exit / rate_exit).min(1.0);
-            x = [x[0] + t_exit * d[0], x[1] + t_exit * d[1]];
-            d = [(1.0 - t_exit) * d[0], (1.0 - t_exit) * d[1]];
+            x = std::array::from_fn(|a| x[a] + t_exit * d[a]);
+            d = std::array::from_fn(|a| (1.0 - t_exit) * d[a]);
             match mesh.neighbour(cell, j_exit) {
                 Some((next, shift)) => {
                     cell = next;
-                    x = [x[0] + shift[0], x[1] + shift[1]];
+                    x = std::array::from_fn(|a| x[a] + shift[a]);
                 }
                 None => {
                     let f = mesh.cell_facets[cell][j_exit] as usize;
@@ -213,21 +278,25 @@ impl Tracker {
                         ParticleBoundary::Open => return TrackResult::Escaped,
                         ParticleBoundary::Closed => {
                             let n = fg[j_exit].normal;
-                            let dn = d[0] * n[0] + d[1] * n[1];
-                            d = [d[0] - 2.0 * dn * n[0], d[1] - 2.0 * dn * n[1]];
+                            let dn = dot(d, n);
+                            d = std::array::from_fn(|a| d[a] - 2.0 * dn * n[a]);
                         }
                     }
                 }
             }
         }
         // pathological ping-pong: fall back to a global search at the straight end point
-        let x_end = [x[0] + d[0], x[1] + d[1]];
+        let x_end = std::array::from_fn(|a| x[a] + d[a]);
         self.relocate(mesh, x_end)
     }
 
     /// Global search for `x`, wrapping periodic coordinates into the domain first.
-    pub fn relocate(&self, mesh: &Mesh, mut x: [f64; 2]) -> TrackResult {
-        for a in 0..2 {
+    pub fn relocate<C: ReferenceCell<D>>(
+        &self,
+        mesh: &Mesh<D, C>,
+        mut x: [f64; D],
+    ) -> TrackResult<D> {
+        for a in 0..D {
             if mesh.periodic[a] {
                 let lo = mesh.domain[0][a];
                 let len = mesh.domain[1][a] - lo;
@@ -244,7 +313,7 @@ impl Tracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::{rectangle, Diagonal};
+    use crate::mesh::{barycentric, rectangle, Diagonal};
 
     #[test]
     fn locator_finds_every_centroid() {

@@ -16,3 +16,6 @@ pub use locate::{CellLocator, LocateError, ParticleBoundary, Tracker};
 pub use population::{control_population, PopulationBounds, PopulationReport};
 pub use rng::Rng;
 pub use store::{Particles, PropertyId};
+
+#[cfg(test)]
+mod tests_3d;

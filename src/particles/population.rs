@@ -6,8 +6,9 @@
 //! Mass stays conserved whatever the particles carry: the density projection conserves the
 //! mesh mass cell by cell through its own constraint, and only reads the particles.
 
+use super::seed::uniform_reference_point;
 use super::{Particles, Rng};
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, ReferenceCell};
 
 /// Bounds of the particle count per cell (0: no bound).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -38,12 +39,12 @@ pub struct PopulationReport {
 /// anything changed). New particles are placed uniformly at random in their cell (a generator
 /// seeded with `seed`, so that a run and its resumed continuation agree bit for bit), and
 /// `init(cell, x, p)` sets the properties of new particle `p`.
-pub fn control_population(
-    mesh: &Mesh,
-    particles: &mut Particles,
+pub fn control_population<const D: usize, C: ReferenceCell<D>>(
+    mesh: &Mesh<D, C>,
+    particles: &mut Particles<D>,
     bounds: PopulationBounds,
     seed: u64,
-    mut init: impl FnMut(usize, [f64; 2], usize, &mut Particles),
+    mut init: impl FnMut(usize, [f64; D], usize, &mut Particles<D>),
 ) -> PopulationReport {
     let mut report = PopulationReport::default();
     if !bounds.is_active() {
@@ -60,18 +61,13 @@ pub fn control_population(
     };
     let mut remove = vec![false; particles.len()];
     let mut rng = Rng::new(seed);
-    let mut new: Vec<(usize, [f64; 2])> = Vec::new();
+    let mut new: Vec<(usize, [f64; D])> = Vec::new();
     for c in 0..mesh.num_cells() {
         let n = (offsets[c + 1] - offsets[c]) as usize;
         if n < bounds.min_per_cell {
             let g = mesh.cell_geometry(c);
             for _ in n..bounds.min_per_cell {
-                let (mut r1, mut r2) = (rng.uniform(), rng.uniform());
-                if r1 + r2 > 1.0 {
-                    r1 = 1.0 - r1;
-                    r2 = 1.0 - r2;
-                }
-                new.push((c, g.to_physical([r1, r2])));
+                new.push((c, g.to_physical(uniform_reference_point(&mut rng))));
             }
         } else if bounds.max_per_cell > 0 && n > bounds.max_per_cell {
             let mut kept = members(c);
@@ -85,7 +81,10 @@ pub fn control_population(
                             continue;
                         }
                         let xq = particles.x[q];
-                        let d = (xp[0] - xq[0]).powi(2) + (xp[1] - xq[1]).powi(2);
+                        let mut d = (xp[0] - xq[0]).powi(2);
+                        for a in 1..D {
+                            d += (xp[a] - xq[a]).powi(2);
+                        }
                         if d < best.0 || (d == best.0 && i > best.1) {
                             best = (d, i);
                         }
