@@ -14,11 +14,19 @@ pub const MAX_BASIS: usize = LagrangeTriangle::MAX_BASIS;
 
 /// A scalar basis on the reference cell [`CellBasis::Cell`] of dimension `D`: what the
 /// tabulation and the kernels need of an element, whatever its cell.
-pub trait CellBasis<const D: usize> {
+pub trait CellBasis<const D: usize>: Send + Sync {
     /// The reference cell (with its quadrature rules).
     type Cell: CellQuadrature<D>;
     /// Largest number of basis functions of a supported degree (bound of stack arrays).
     const MAX_BASIS: usize;
+    /// `[f64; MAX_BASIS]`: a stack buffer of one value per basis function, the size of the
+    /// kernels' local arrays (`[f64; B::MAX_BASIS]` is not a type in generic code).
+    type Values: Buffer<f64>;
+    /// `[[f64; D]; MAX_BASIS]`: one `D`-vector per basis function (gradients, or the `D`
+    /// components of a vector field's right-hand side).
+    type Vectors: Buffer<[f64; D]>;
+    /// `[f64; MAX_BASIS²]`: a local `n × n` matrix.
+    type Matrix: Buffer<f64>;
     /// Polynomial degree.
     fn degree(&self) -> usize;
     /// Number of basis functions.
@@ -29,6 +37,27 @@ pub trait CellBasis<const D: usize> {
     fn eval_into(&self, xi: [f64; D], out: &mut [f64]);
     /// Reference gradients `∇_ξ φ_i(ξ)` into `out[..dim]`.
     fn grad_into(&self, xi: [f64; D], out: &mut [[f64; D]]);
+}
+
+/// A fixed-size, zero-initialised stack buffer: the local arrays of the cell kernels, sized by
+/// the basis ([`CellBasis::Values`], [`CellBasis::Vectors`], [`CellBasis::Matrix`]).
+pub trait Buffer<T>: Copy + AsRef<[T]> + AsMut<[T]> {
+    /// The buffer filled with zeros.
+    fn zeroed() -> Self;
+}
+
+impl<const N: usize> Buffer<f64> for [f64; N] {
+    #[inline(always)]
+    fn zeroed() -> Self {
+        [0.0; N]
+    }
+}
+
+impl<const N: usize, const D: usize> Buffer<[f64; D]> for [[f64; D]; N] {
+    #[inline(always)]
+    fn zeroed() -> Self {
+        [[0.0; D]; N]
+    }
 }
 
 /// `dim P_k` on a triangle, `(k+1)(k+2)/2`.
@@ -183,6 +212,9 @@ impl LagrangeTriangle {
 impl CellBasis<2> for LagrangeTriangle {
     type Cell = Triangle;
     const MAX_BASIS: usize = LagrangeTriangle::MAX_BASIS;
+    type Values = [f64; LagrangeTriangle::MAX_BASIS];
+    type Vectors = [[f64; 2]; LagrangeTriangle::MAX_BASIS];
+    type Matrix = [f64; LagrangeTriangle::MAX_BASIS * LagrangeTriangle::MAX_BASIS];
     #[inline]
     fn degree(&self) -> usize {
         self.degree

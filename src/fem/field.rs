@@ -1,11 +1,12 @@
 //! Discontinuous Galerkin fields: `DG P_k` with `components` values per node, stored
 //! `values[(c * n + i) * components + comp]` (cell-major, then node, then component).
 
-use super::{CellTables, LagrangeTriangle, MAX_BASIS};
-use crate::mesh::Mesh;
+use super::{Buffer, CellBasis, CellTables};
+use crate::mesh::{Mesh, ReferenceCell};
 use rayon::prelude::*;
 
-/// A `[DG P_k]^components` field on a mesh.
+/// A `[DG P_k]^components` field on a mesh of any dimension (the nodes are those of the cell
+/// basis it is used with).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DgField {
     /// Polynomial degree.
@@ -19,7 +20,7 @@ pub struct DgField {
 }
 
 impl DgField {
-    /// The zero field.
+    /// The zero field of the triangle basis `P_k`.
     pub fn zeros(num_cells: usize, degree: usize, components: usize) -> Self {
         let n = super::dim_pk(degree);
         DgField {
@@ -30,20 +31,42 @@ impl DgField {
         }
     }
 
+    /// The zero field with the nodes of `basis` on `num_cells` cells.
+    pub fn zeros_for<const D: usize, B: CellBasis<D>>(
+        num_cells: usize,
+        basis: &B,
+        components: usize,
+    ) -> Self {
+        let n = basis.dim();
+        DgField {
+            degree: basis.degree(),
+            components,
+            nodes_per_cell: n,
+            values: vec![0.0; num_cells * n * components],
+        }
+    }
+
     /// Nodal interpolant of `f` (which writes `components` values for a point).
-    pub fn interpolate<F>(mesh: &Mesh, basis: &LagrangeTriangle, components: usize, f: F) -> Self
+    pub fn interpolate<const D: usize, C, B, F>(
+        mesh: &Mesh<D, C>,
+        basis: &B,
+        components: usize,
+        f: F,
+    ) -> Self
     where
-        F: Fn([f64; 2], &mut [f64]) + Sync,
+        C: ReferenceCell<D>,
+        B: CellBasis<D>,
+        F: Fn([f64; D], &mut [f64]) + Sync,
     {
         let n = basis.dim();
-        let mut field = DgField::zeros(mesh.num_cells(), basis.degree, components);
+        let mut field = DgField::zeros_for(mesh.num_cells(), basis, components);
         field
             .values
             .par_chunks_mut(n * components)
             .enumerate()
             .for_each(|(c, vals)| {
                 let g = mesh.cell_geometry(c);
-                for (i, xi) in basis.nodes.iter().enumerate() {
+                for (i, xi) in basis.nodes().iter().enumerate() {
                     f(
                         g.to_physical(*xi),
                         &mut vals[i * components..(i + 1) * components],
@@ -68,15 +91,16 @@ impl DgField {
 
     /// Value of component `comp` at a point given by its reference coordinates in cell `c`.
     #[inline]
-    pub fn eval_reference(
+    pub fn eval_reference<const D: usize, B: CellBasis<D>>(
         &self,
-        basis: &LagrangeTriangle,
+        basis: &B,
         c: usize,
-        xi: [f64; 2],
+        xi: [f64; D],
         out: &mut [f64],
     ) {
-        let mut phi = [0.0; MAX_BASIS];
-        basis.eval_into(xi, &mut phi);
+        let mut phi = B::Values::zeroed();
+        let phi = phi.as_mut();
+        basis.eval_into(xi, phi);
         let vals = self.cell(c);
         let nc = self.components;
         out[..nc].iter_mut().for_each(|o| *o = 0.0);
@@ -89,12 +113,12 @@ impl DgField {
 
     /// Value at physical point `x` using the polynomial of host cell `c` (docs/method.md#particles).
     #[inline]
-    pub fn eval(
+    pub fn eval<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>>(
         &self,
-        mesh: &Mesh,
-        basis: &LagrangeTriangle,
+        mesh: &Mesh<D, C>,
+        basis: &B,
         c: usize,
-        x: [f64; 2],
+        x: [f64; D],
         out: &mut [f64],
     ) {
         let xi = mesh.cell_geometry(c).to_reference(x);
@@ -102,7 +126,11 @@ impl DgField {
     }
 
     /// `∫_Ω` of each component (up to 2), with a rule exact for the field.
-    pub fn integral(&self, mesh: &Mesh, tables: &CellTables) -> [f64; 2] {
+    pub fn integral<const D: usize, C: ReferenceCell<D>>(
+        &self,
+        mesh: &Mesh<D, C>,
+        tables: &CellTables<D>,
+    ) -> [f64; 2] {
         let n = self.nodes_per_cell;
         let nc = self.components;
         super::cell_sum2(mesh.num_cells(), |c| {
@@ -124,9 +152,14 @@ impl DgField {
 
     /// `‖u_h − u‖_{L²(Ω)}` summed over components, against an exact function, using `tables`
     /// (pick a rule of degree ≥ 2k + 6 for a smooth `u`).
-    pub fn l2_error<F>(&self, mesh: &Mesh, tables: &CellTables, exact: F) -> f64
+    pub fn l2_error<const D: usize, C: ReferenceCell<D>, F>(
+        &self,
+        mesh: &Mesh<D, C>,
+        tables: &CellTables<D>,
+        exact: F,
+    ) -> f64
     where
-        F: Fn([f64; 2], &mut [f64]) + Sync,
+        F: Fn([f64; D], &mut [f64]) + Sync,
     {
         let n = self.nodes_per_cell;
         let nc = self.components;

@@ -102,6 +102,9 @@ impl LagrangeTetrahedron {
 impl CellBasis<3> for LagrangeTetrahedron {
     type Cell = Tetrahedron;
     const MAX_BASIS: usize = LagrangeTetrahedron::MAX_BASIS;
+    type Values = [f64; LagrangeTetrahedron::MAX_BASIS];
+    type Vectors = [[f64; 3]; LagrangeTetrahedron::MAX_BASIS];
+    type Matrix = [f64; LagrangeTetrahedron::MAX_BASIS * LagrangeTetrahedron::MAX_BASIS];
     fn degree(&self) -> usize {
         self.degree
     }

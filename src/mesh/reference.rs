@@ -52,23 +52,29 @@ pub trait ReferenceCell<const D: usize>: Copy + Debug + Default + Send + Sync + 
     /// Number of vertices of each facet.
     const NUM_FACET_VERTICES: usize;
     /// `[T; NUM_VERTICES]`: one value per local vertex (cell connectivity, barycentrics).
-    type VertexArray<T: Copy + Debug>: Copy
+    type VertexArray<T: Copy + Debug + Send + Sync>: Copy
         + Debug
+        + Send
+        + Sync
         + AsRef<[T]>
         + AsMut<[T]>
         + Index<usize, Output = T>
         + IndexMut<usize>;
     /// `[T; NUM_FACETS]`: one value per local facet (cell → facet connectivity, facet
     /// geometry).
-    type FacetArray<T: Copy + Debug>: Copy
+    type FacetArray<T: Copy + Debug + Send + Sync>: Copy
         + Debug
+        + Send
+        + Sync
         + AsRef<[T]>
         + AsMut<[T]>
         + Index<usize, Output = T>
         + IndexMut<usize>;
     /// `[T; NUM_FACET_VERTICES]`: one value per vertex of a facet.
-    type FacetVertexArray<T: Copy + Debug>: Copy
+    type FacetVertexArray<T: Copy + Debug + Send + Sync>: Copy
         + Debug
+        + Send
+        + Sync
         + AsRef<[T]>
         + AsMut<[T]>
         + Index<usize, Output = T>
@@ -81,9 +87,12 @@ pub trait ReferenceCell<const D: usize>: Copy + Debug + Default + Send + Sync + 
     /// Barycentric coordinates `λ_0..λ_D` of the reference point `xi`.
     fn barycentric(xi: [f64; D]) -> Self::VertexArray<f64>;
     /// A vertex array from a function of the local vertex index.
-    fn vertex_array<T: Copy + Debug>(f: impl FnMut(usize) -> T) -> Self::VertexArray<T>;
+    fn vertex_array<T: Copy + Debug + Send + Sync>(
+        f: impl FnMut(usize) -> T,
+    ) -> Self::VertexArray<T>;
     /// A facet array from a function of the local facet index.
-    fn facet_array<T: Copy + Debug>(f: impl FnMut(usize) -> T) -> Self::FacetArray<T>;
+    fn facet_array<T: Copy + Debug + Send + Sync>(f: impl FnMut(usize) -> T)
+        -> Self::FacetArray<T>;
 }
 
 impl<const D: usize, const N: usize> Simplex<D, N> {
@@ -102,9 +111,9 @@ impl<const D: usize, const N: usize> ReferenceCell<D> for Simplex<D, N> {
     const NUM_VERTICES: usize = N;
     const NUM_FACETS: usize = N;
     const NUM_FACET_VERTICES: usize = D;
-    type VertexArray<T: Copy + Debug> = [T; N];
-    type FacetArray<T: Copy + Debug> = [T; N];
-    type FacetVertexArray<T: Copy + Debug> = [T; D];
+    type VertexArray<T: Copy + Debug + Send + Sync> = [T; N];
+    type FacetArray<T: Copy + Debug + Send + Sync> = [T; N];
+    type FacetVertexArray<T: Copy + Debug + Send + Sync> = [T; D];
 
     #[inline]
     fn vertices() -> [[f64; D]; N] {
@@ -131,12 +140,12 @@ impl<const D: usize, const N: usize> ReferenceCell<D> for Simplex<D, N> {
     }
 
     #[inline(always)]
-    fn vertex_array<T: Copy + Debug>(f: impl FnMut(usize) -> T) -> [T; N] {
+    fn vertex_array<T: Copy + Debug + Send + Sync>(f: impl FnMut(usize) -> T) -> [T; N] {
         std::array::from_fn(f)
     }
 
     #[inline(always)]
-    fn facet_array<T: Copy + Debug>(f: impl FnMut(usize) -> T) -> [T; N] {
+    fn facet_array<T: Copy + Debug + Send + Sync>(f: impl FnMut(usize) -> T) -> [T; N] {
         std::array::from_fn(f)
     }
 }

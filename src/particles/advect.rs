@@ -182,10 +182,7 @@ pub fn advect<const D: usize, C: ReferenceCell<D>, V: VelocityField<D>>(
     velocity: &V,
     dt: f64,
     tableau: &ButcherTableau,
-) -> Result<AdvectReport, LocateError>
-where
-    Mesh<D, C>: Sync,
-{
+) -> Result<AdvectReport, LocateError> {
     let ns = tableau.stages();
     let mut escaped = vec![false; particles.len()];
     let (xs, cells) = particles.positions_mut();

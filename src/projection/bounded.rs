@@ -3,55 +3,58 @@
 //! exactly by a primal active-set method. Overshoot-free for `P_1`; not conservative.
 
 use super::{particle_contributions, ParticleView, ProjectionError, UNISOLVENCE_TOL};
-use crate::fem::{DgField, LagrangeTriangle, MAX_BASIS};
+use crate::fem::{Buffer, CellBasis, DgField};
 use crate::linalg::{cholesky_in_place, cholesky_solve_in_place};
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, ReferenceCell};
 use rayon::prelude::*;
 
 /// Bounded ℓ² fit of a scalar particle property into `DG P_k` with nodal bounds `[lower, upper]`.
 ///
 /// # Errors
 /// As [`super::project_l2`].
-pub fn project_bounded_l2(
-    mesh: &Mesh,
-    basis: &LagrangeTriangle,
-    particles: &ParticleView,
+pub fn project_bounded_l2<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>>(
+    mesh: &Mesh<D, C>,
+    basis: &B,
+    particles: &ParticleView<D>,
     lower: f64,
     upper: f64,
 ) -> Result<DgField, ProjectionError> {
     assert_eq!(particles.dim, 1, "bounded projection is scalar");
     let n = basis.dim();
-    let mut field = DgField::zeros(mesh.num_cells(), basis.degree, 1);
+    let degree = basis.degree();
+    let mut field = DgField::zeros_for(mesh.num_cells(), basis, 1);
     field
         .values
         .par_chunks_mut(n)
         .enumerate()
         .try_for_each(|(c, out)| {
-            let mut np = [0.0; MAX_BASIS * MAX_BASIS];
-            let mut qp = [0.0; MAX_BASIS];
-            let found = particle_contributions(mesh, basis, particles, c, &mut np, &mut qp);
+            let mut np = B::Matrix::zeroed();
+            let mut qp = B::Values::zeroed();
+            let (np, qp) = (np.as_mut(), qp.as_mut());
+            let found = particle_contributions(mesh, basis, particles, c, np, qp);
             if found < n {
                 return Err(ProjectionError::TooFewParticles {
                     cell: c,
                     found,
                     needed: n,
-                    degree: basis.degree,
+                    degree,
                 });
             }
-            box_qp(&np[..n * n], &qp[..n], n, lower, upper, out).map_err(|_| {
-                ProjectionError::NotUnisolvent {
+            box_qp::<B::Matrix, B::Values>(&np[..n * n], &qp[..n], n, lower, upper, out).map_err(
+                |_| ProjectionError::NotUnisolvent {
                     cell: c,
                     found,
-                    degree: basis.degree,
-                }
-            })
+                    degree,
+                },
+            )
         })?;
     Ok(field)
 }
 
-/// Exact solution of `min ½ xᵀ A x − bᵀ x`, `lo ≤ x ≤ hi`, `A` SPD (`n ≤ MAX_BASIS`), by a
-/// primal active-set method started from the clipped unconstrained minimiser.
-pub(crate) fn box_qp(
+/// Exact solution of `min ½ xᵀ A x − bᵀ x`, `lo ≤ x ≤ hi`, `A` SPD, by a primal active-set
+/// method started from the clipped unconstrained minimiser. The work arrays are an `M`
+/// (`n × n` entries or more) and a `V` (`n` or more).
+pub(crate) fn box_qp<M: Buffer<f64>, V: Buffer<f64>>(
     a: &[f64],
     b: &[f64],
     n: usize,
@@ -60,13 +63,14 @@ pub(crate) fn box_qp(
     x: &mut [f64],
 ) -> Result<(), ()> {
     // unconstrained minimiser, clipped
-    let mut l = [0.0; MAX_BASIS * MAX_BASIS];
+    let mut l = M::zeroed();
+    let l = l.as_mut();
     l[..n * n].copy_from_slice(a);
     cholesky_in_place(&mut l[..n * n], n, UNISOLVENCE_TOL).map_err(|_| ())?;
     x[..n].copy_from_slice(&b[..n]);
     cholesky_solve_in_place(&l[..n * n], n, &mut x[..n]);
     // 0 free, -1 at lower, +1 at upper
-    let mut state = [0i8; MAX_BASIS];
+    let mut state = vec![0i8; n];
     for i in 0..n {
         if x[i] <= lo {
             x[i] = lo;
@@ -81,8 +85,9 @@ pub(crate) fn box_qp(
         let free: Vec<usize> = (0..n).filter(|&i| state[i] == 0).collect();
         let m = free.len();
         if m > 0 {
-            let mut af = [0.0; MAX_BASIS * MAX_BASIS];
-            let mut rhs = [0.0; MAX_BASIS];
+            let mut af = M::zeroed();
+            let mut rhs = V::zeroed();
+            let (af, rhs) = (af.as_mut(), rhs.as_mut());
             for (r, &i) in free.iter().enumerate() {
                 rhs[r] = b[i];
                 for j in 0..n {
@@ -166,7 +171,7 @@ mod tests {
             }
             let b: Vec<f64> = (0..n).map(|_| 4.0 * (rng.uniform() - 0.5)).collect();
             let mut x = vec![0.0; n];
-            box_qp(&a, &b, n, -1.0, 1.0, &mut x).unwrap();
+            box_qp::<[f64; 100], [f64; 10]>(&a, &b, n, -1.0, 1.0, &mut x).unwrap();
             let f = |x: &[f64]| {
                 let mut v = 0.0;
                 for i in 0..n {

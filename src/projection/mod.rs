@@ -16,15 +16,15 @@ pub use pde::{
     PdeProjectionParams, ProjectionTimings,
 };
 
-use crate::fem::{LagrangeTriangle, MAX_BASIS};
-use crate::mesh::Mesh;
+use crate::fem::{Buffer, CellBasis};
+use crate::mesh::{Mesh, ReferenceCell};
 
-/// Read-only view of particles grouped by host cell: positions, CSR offsets and one property
-/// with `dim` values per particle.
+/// Read-only view of particles in dimension `D` grouped by host cell: positions, CSR offsets
+/// and one property with `dim` values per particle.
 #[derive(Clone, Copy, Debug)]
-pub struct ParticleView<'a> {
+pub struct ParticleView<'a, const D: usize = 2> {
     /// Positions.
-    pub x: &'a [[f64; 2]],
+    pub x: &'a [[f64; D]],
     /// Grouped positions `offsets[c]..offsets[c+1]` hold the particles of cell `c`.
     pub offsets: &'a [u32],
     /// The particle at each grouped position (`None`: the particle index itself, i.e. the
@@ -82,29 +82,30 @@ pub enum ProjectionError {
 
 /// Particle Gram matrix `N_p` (`n × n`, row-major) and right sides `Q_p` (`n × dim`, row-major)
 /// of cell `c` (docs/method.md#particles). Allocates nothing.
-pub(crate) fn particle_contributions(
-    mesh: &Mesh,
-    basis: &LagrangeTriangle,
-    particles: &ParticleView,
+pub(crate) fn particle_contributions<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>>(
+    mesh: &Mesh<D, C>,
+    basis: &B,
+    particles: &ParticleView<D>,
     c: usize,
     np: &mut [f64],
     qp: &mut [f64],
 ) -> usize {
-    // P1 at compile-time sizes (loops unrolled), any other degree at run-time sizes
-    if basis.dim() == 3 {
-        contributions_sized::<3>(mesh, basis, particles, c, np, qp)
-    } else {
-        contributions_sized::<0>(mesh, basis, particles, c, np, qp)
+    // P1 (3 functions on a triangle, 4 on a tetrahedron) at compile-time sizes (loops
+    // unrolled), any other degree at run-time sizes
+    match basis.dim() {
+        3 => contributions_sized::<D, C, B, 3>(mesh, basis, particles, c, np, qp),
+        4 => contributions_sized::<D, C, B, 4>(mesh, basis, particles, c, np, qp),
+        _ => contributions_sized::<D, C, B, 0>(mesh, basis, particles, c, np, qp),
     }
 }
 
 /// [`particle_contributions`] with `N = dim P_k` fixed at compile time, or `0`: read from the
 /// basis.
 #[inline(always)]
-fn contributions_sized<const N: usize>(
-    mesh: &Mesh,
-    basis: &LagrangeTriangle,
-    particles: &ParticleView,
+fn contributions_sized<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>, const N: usize>(
+    mesh: &Mesh<D, C>,
+    basis: &B,
+    particles: &ParticleView<D>,
     c: usize,
     np: &mut [f64],
     qp: &mut [f64],
@@ -115,10 +116,11 @@ fn contributions_sized<const N: usize>(
     qp[..n * d].iter_mut().for_each(|v| *v = 0.0);
     let g = mesh.cell_geometry(c);
     let range = particles.offsets[c] as usize..particles.offsets[c + 1] as usize;
-    let mut phi = [0.0; MAX_BASIS];
+    let mut phi = B::Values::zeroed();
+    let phi = phi.as_mut();
     for slot in range.clone() {
         let p = particles.order.map_or(slot, |o| o[slot] as usize);
-        basis.eval_into(g.to_reference(particles.x[p]), &mut phi);
+        basis.eval_into(g.to_reference(particles.x[p]), phi);
         let vals = &particles.values[p * d..(p + 1) * d];
         for i in 0..n {
             for j in 0..n {
@@ -134,3 +136,66 @@ fn contributions_sized<const N: usize>(
 
 /// Relative pivot tolerance below which a local Gram matrix counts as singular.
 pub(crate) const UNISOLVENCE_TOL: f64 = 1e-12;
+
+#[cfg(test)]
+mod tests_3d {
+    //! The unconstrained projections on tetrahedra: the same generic code as on triangles.
+    use super::*;
+    use crate::fem::{CellTables, LagrangeTetrahedron};
+    use crate::mesh::cuboid;
+    use crate::particles::seed;
+
+    #[test]
+    fn l2_and_bounded_l2_reproduce_polynomials_on_tetrahedra() {
+        let mesh = cuboid([[0.0, 0.0, 0.0], [1.0, 1.0, 2.0]], [2, 2, 3], [false; 3]).unwrap();
+        for k in 1..=3 {
+            let basis = LagrangeTetrahedron::new(k);
+            let mut p = seed::random_per_cell(&mesh, 3 * basis.dim(), 9);
+            let id = p.add_property(2);
+            // a P_k polynomial per component
+            let f = |x: [f64; 3], comp: usize| {
+                let s = if comp == 0 { 1.0 } else { -0.5 };
+                1.0 + s * x[0] - 2.0 * x[1]
+                    + 0.5 * x[2]
+                    + (k as f64 - 1.0) * s * x[0].powi(k as i32 - 1) * x[2]
+            };
+            for i in 0..p.len() {
+                let x = p.x[i];
+                p.property_mut(id)[2 * i] = f(x, 0);
+                p.property_mut(id)[2 * i + 1] = f(x, 1);
+            }
+            let view = ParticleView {
+                x: &p.x,
+                offsets: p.offsets(),
+                order: p.order(),
+                values: p.property(id),
+                dim: 2,
+            };
+            let fit = project_l2(&mesh, &basis, &view).unwrap();
+            let tables = CellTables::new(&basis, 2 * k + 2);
+            let err = fit.l2_error(&mesh, &tables, |x, out| {
+                out[0] = f(x, 0);
+                out[1] = f(x, 1);
+            });
+            assert!(err < 1e-11, "k {k}: l2 error {err:e}");
+            // the first component with bounds that hold the data: the same fit
+            let values: Vec<f64> = (0..p.len()).map(|i| p.property(id)[2 * i]).collect();
+            let scalar = ParticleView {
+                values: &values,
+                dim: 1,
+                ..view
+            };
+            let bounded = project_bounded_l2(&mesh, &basis, &scalar, -100.0, 100.0).unwrap();
+            for c in 0..mesh.num_cells() {
+                for (i, v) in bounded.cell(c).iter().enumerate() {
+                    let d = (v - fit.cell(c)[2 * i]).abs();
+                    assert!(d < 1e-11, "k {k} cell {c}: bounded differs by {d:e}");
+                }
+            }
+            // tight bounds hold at every node
+            let tight = project_bounded_l2(&mesh, &basis, &scalar, 0.0, 1.0).unwrap();
+            let (lo, hi) = tight.min_max();
+            assert!(lo >= 0.0 && hi <= 1.0, "k {k}: [{lo}, {hi}]");
+        }
+    }
+}

@@ -82,7 +82,7 @@ impl PdeProjection {
                             Advection::Cell { basis, field } => {
                                 let mut u = [0.0; 2];
                                 field.eval_reference(
-                                    basis,
+                                    *basis,
                                     c,
                                     ft.reference_point(j, fg, q),
                                     &mut u,
