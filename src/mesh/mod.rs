@@ -228,8 +228,33 @@ pub struct FacetGeometry<const D: usize = 2> {
     /// ([`ReferenceCell::facet_vertices`]). In 2D: whether the canonical orientation `A → B`
     /// runs from local vertex `(j+2)%3` to `(j+1)%3`, against the cell's counter-clockwise
     /// direction, which fixes the orientation completely; a triangle facet seen from a
-    /// tetrahedron also needs its rotation (the 3D trace spaces add it).
+    /// tetrahedron also needs its rotation, which [`FacetGeometry::permutation`] gives.
     pub flipped: bool,
+    /// The permutation from the local to the canonical vertex order, as its lexicographic rank
+    /// in `0..D!` ([`reference::permutation_rank`]): canonical vertex `k` of the facet is local
+    /// facet vertex `π(k)` (position in [`ReferenceCell::facet_vertices`]) with
+    /// `π = permutation_of_rank(permutation)`. Its parity is `flipped`; in 2D it equals
+    /// `flipped as u8`.
+    pub permutation: u8,
+}
+
+impl<const D: usize> FacetGeometry<D> {
+    /// Number of orientations a facet can have seen from a cell, `D!` (the permutations of
+    /// its `D` vertices): 2 for an edge, 6 for a triangle.
+    pub const NUM_ORIENTATIONS: usize = reference::factorial(D);
+
+    /// The orientation index in `0..D!` that selects a facet table slot
+    /// (`fem::FacetTables`); in 2D it is `flipped as usize`.
+    #[inline(always)]
+    pub fn orientation(&self) -> usize {
+        self.permutation as usize
+    }
+
+    /// The local facet vertex (position in [`ReferenceCell::facet_vertices`]) of each canonical
+    /// facet vertex.
+    pub fn canonical_to_local(&self) -> [usize; D] {
+        reference::permutation_of_rank(self.orientation())
+    }
 }
 
 /// A conforming simplex mesh in dimension `D` (default: a triangle mesh) with facet tags,
@@ -547,10 +572,16 @@ impl<const D: usize, C: AffineSimplex<D>> Mesh<D, C> {
                             inversions += usize::from(position[a] > position[b]);
                         }
                     }
+                    // its inverse: the local facet vertex of each canonical vertex
+                    let mut local_of = [0; D];
+                    for (i, &k) in position.iter().enumerate() {
+                        local_of[k] = i;
+                    }
                     FacetGeometry {
                         normal,
                         length,
                         flipped: inversions % 2 == 1,
+                        permutation: reference::permutation_rank(&local_of) as u8,
                     }
                 })
             })
@@ -894,6 +925,42 @@ fn lex_cmp<const D: usize>(p: &[f64; D], q: &[f64; D]) -> std::cmp::Ordering {
     std::cmp::Ordering::Equal
 }
 
+/// The mesh rebuilt with the local vertices of every cell in a different order (cycling through
+/// the 24 orderings of a tetrahedron's vertices, the 6 of a triangle's), so that the facets
+/// are seen in every orientation; the periodic translations are kept, the tags dropped.
+#[cfg(test)]
+pub(crate) fn with_permuted_cells<const D: usize, C: AffineSimplex<D>>(
+    m: &Mesh<D, C>,
+) -> Mesh<D, C> {
+    let n = C::NUM_VERTICES;
+    let orderings = reference::factorial(n);
+    let cells = m
+        .cells
+        .iter()
+        .enumerate()
+        .map(|(c, cell)| {
+            let mut rank = (7 * c + c / 3) % orderings;
+            let mut unused: Vec<u32> = cell.as_ref().to_vec();
+            C::vertex_array(|k| {
+                let base = reference::factorial(n - 1 - k);
+                let v = unused.remove(rank / base);
+                rank %= base;
+                v
+            })
+        })
+        .collect();
+    let data = MeshData {
+        vertices: m.vertices.clone(),
+        cells,
+        cell_regions: Vec::new(),
+        regions: Vec::new(),
+        tagged_facets: Vec::new(),
+        facet_tags: Vec::new(),
+        periodic: m.periodic_translations.clone(),
+    };
+    Mesh::from_data(data).expect("a renumbered valid mesh is valid")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -991,6 +1058,100 @@ mod tests {
             for j in 0..Triangle::NUM_FACETS {
                 assert!(m.neighbour(c, j).is_some());
             }
+        }
+    }
+
+    /// Both cells of every interior (and periodic) facet of `m` map each canonical facet point
+    /// (barycentric in the canonical vertex order) to the same physical point; returns the
+    /// orientations seen.
+    fn check_canonical_points<const D: usize, C: AffineSimplex<D>>(m: &Mesh<D, C>) -> Vec<usize> {
+        let v = C::vertices();
+        // barycentric coordinates on the facet (the last one completes the sum to 1)
+        let lambdas: Vec<[f64; D]> = [[0.2, 0.3], [0.7, 0.1], [0.05, 0.15]]
+            .iter()
+            .map(|l| {
+                let mut lambda = [0.0; D];
+                lambda[..D - 1].copy_from_slice(&l[..D - 1]);
+                lambda[D - 1] = 1.0 - l[..D - 1].iter().sum::<f64>();
+                lambda
+            })
+            .collect();
+        let scale = (0..D).fold(0.0f64, |s, a| s.max(m.domain[1][a] - m.domain[0][a]));
+        // physical point of the canonical facet point λ seen from local facet j of cell c
+        let point = |c: usize, j: usize, lambda: &[f64; D]| -> [f64; D] {
+            let fg = m.facet_geometry(c)[j];
+            let local = C::facet_vertices(j);
+            let facet = &m.facets[m.cell_facets[c][j] as usize];
+            let pi = fg.canonical_to_local();
+            let mut xi = [0.0; D];
+            for k in 0..D {
+                // canonical vertex k is local facet vertex π(k)
+                assert_eq!(
+                    m.cells[c][local[pi[k]]], facet.vertices[k],
+                    "cell {c} facet {j}"
+                );
+                for a in 0..D {
+                    xi[a] += lambda[k] * v[local[pi[k]]][a];
+                }
+            }
+            m.cell_geometry(c).to_physical(xi)
+        };
+        let mut seen = Vec::new();
+        for c in 0..m.num_cells() {
+            for j in 0..C::NUM_FACETS {
+                let fg = m.facet_geometry(c)[j];
+                // the parity of the permutation is `flipped`
+                let pi = fg.canonical_to_local();
+                let inversions = (0..D)
+                    .flat_map(|a| (a + 1..D).map(move |b| (a, b)))
+                    .filter(|&(a, b)| pi[a] > pi[b])
+                    .count();
+                assert_eq!(inversions % 2 == 1, fg.flipped);
+                seen.push(fg.orientation());
+                let Some((o, shift)) = m.neighbour(c, j) else {
+                    continue;
+                };
+                let f = m.cell_facets[c][j] as usize;
+                let facet = &m.facets[f];
+                let jo = match facet.partner {
+                    Some(p) => m.facets[p as usize].local[0],
+                    None if facet.cells[0] as usize == c => facet.local[1],
+                    None => facet.local[0],
+                } as usize;
+                for lambda in &lambdas {
+                    let (x, y) = (point(c, j, lambda), point(o, jo, lambda));
+                    for a in 0..D {
+                        assert!(
+                            (x[a] + shift[a] - y[a]).abs() <= 1e-14 * scale,
+                            "cell {c} facet {j} / cell {o} facet {jo}: {x:?} + {shift:?} vs {y:?}"
+                        );
+                    }
+                }
+            }
+        }
+        seen.sort_unstable();
+        seen.dedup();
+        seen
+    }
+
+    #[test]
+    fn both_cells_of_a_facet_map_canonical_points_alike() {
+        for periodic in [[false; 3], [true, false, true]] {
+            let m = cuboid([[0.0, -1.0, 0.5], [1.0, 2.0, 1.5]], [2, 3, 2], periodic).unwrap();
+            check_canonical_points(&m);
+            // every cell renumbered: all six orientations occur, and still agree
+            let m = with_permuted_cells(&m);
+            assert_eq!(check_canonical_points(&m), [0, 1, 2, 3, 4, 5]);
+        }
+        // 2D: the orientation is the flipped bit, and the points agree too
+        for diag in [Diagonal::Right, Diagonal::Crossed] {
+            let m = rectangle([[0.0, 0.0], [2.0, 1.0]], [4, 3], diag, [true, false]).unwrap();
+            for c in 0..m.num_cells() {
+                for fg in m.facet_geometry(c) {
+                    assert_eq!(fg.orientation(), fg.flipped as usize);
+                }
+            }
+            assert_eq!(check_canonical_points(&with_permuted_cells(&m)), [0, 1]);
         }
     }
 }

@@ -141,6 +141,49 @@ impl<const D: usize, const N: usize> ReferenceCell<D> for Simplex<D, N> {
     }
 }
 
+/// `n!`, the number of orderings of `n` items (a triangle facet of a tetrahedron has `3! = 6`
+/// orientations, an edge of a triangle `2! = 2`).
+pub const fn factorial(n: usize) -> usize {
+    let mut f = 1;
+    let mut k = 2;
+    while k <= n {
+        f *= k;
+        k += 1;
+    }
+    f
+}
+
+/// Rank of the permutation `p` of `0..D` in lexicographic order (its Lehmer code read as a
+/// factorial-base number), in `0..D!`: the identity has rank 0, and for `D = 2` the swap has
+/// rank 1, so the rank of a facet's vertex permutation is its `flipped` bit in 2D.
+#[inline]
+pub fn permutation_rank<const D: usize>(p: &[usize; D]) -> usize {
+    let mut rank = 0;
+    for k in 0..D {
+        let smaller_after = (k + 1..D).filter(|&m| p[m] < p[k]).count();
+        rank = rank * (D - k) + smaller_after;
+    }
+    rank
+}
+
+/// The permutation of `0..D` of lexicographic rank `rank < D!` (inverse of
+/// [`permutation_rank`]).
+pub fn permutation_of_rank<const D: usize>(rank: usize) -> [usize; D] {
+    assert!(
+        rank < factorial(D),
+        "rank {rank} of a permutation of {D} items"
+    );
+    let mut digits = [0; D];
+    let mut r = rank;
+    for k in (0..D).rev() {
+        let base = D - k;
+        digits[k] = r % base;
+        r /= base;
+    }
+    let mut unused: Vec<usize> = (0..D).collect();
+    std::array::from_fn(|k| unused.remove(digits[k]))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,5 +246,30 @@ mod tests {
         }
         let l = Tet::barycentric([0.1, 0.2, 0.3]);
         assert_eq!(l, [1.0 - 0.1 - 0.2 - 0.3, 0.1, 0.2, 0.3]);
+    }
+
+    #[test]
+    fn permutation_ranks_are_lexicographic_and_invertible() {
+        assert_eq!((factorial(0), factorial(2), factorial(3)), (1, 2, 6));
+        assert_eq!(permutation_of_rank::<2>(0), [0, 1]);
+        assert_eq!(permutation_of_rank::<2>(1), [1, 0]);
+        let all: Vec<[usize; 3]> = (0..6).map(permutation_of_rank::<3>).collect();
+        assert_eq!(
+            all,
+            [
+                [0, 1, 2],
+                [0, 2, 1],
+                [1, 0, 2],
+                [1, 2, 0],
+                [2, 0, 1],
+                [2, 1, 0]
+            ]
+        );
+        for (r, p) in all.iter().enumerate() {
+            assert_eq!(permutation_rank(p), r);
+        }
+        for r in 0..2 {
+            assert_eq!(permutation_rank(&permutation_of_rank::<2>(r)), r);
+        }
     }
 }
