@@ -11,7 +11,9 @@ pub mod trace;
 
 pub use basis::{dim_pk, CellBasis, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
 pub use field::DgField;
-pub use quadrature::{gauss_legendre, CellQuadrature, CellRule, IntervalRule, TriangleRule};
+pub use quadrature::{
+    gauss_legendre, CellQuadrature, CellRule, FacetRule, IntervalRule, TriangleRule,
+};
 pub use reduce::{cell_sum, cell_sum2};
 pub use tables::{CellTables, FacetTables};
 pub use tetrahedron::{dim_pk_tetrahedron, LagrangeTetrahedron};

@@ -1,6 +1,8 @@
 //! Gauss quadrature on the unit interval and on reference cells: a [`CellRule<D>`] comes from
 //! the cell's [`CellQuadrature`] implementation (the reference triangle (0,0),(1,0),(0,1)
-//! today; a tetrahedron rule is added as another implementation).
+//! today; a tetrahedron rule is added as another implementation). The facets of a cell of
+//! dimension `D` have a [`FacetRule<D>`] (edges: the interval rule; triangle facets: the
+//! triangle rule scaled to weights summing to 1).
 //!
 //! Triangle rules are collapsed (Duffy) tensor Gauss–Legendre rules: exact for every polynomial
 //! of total degree `≤ degree`, for any degree.
@@ -137,6 +139,74 @@ impl CellRule<2> {
     }
 }
 
+/// Quadrature on the facets of a cell of dimension `D`, in the facet's `D − 1` parameters
+/// (docs/method.md#quadrature): on an edge of a triangle (`D = 2`) the parameter `t ∈ [0, 1]`
+/// of [`IntervalRule`], on a triangle facet of a tetrahedron (`D = 3`) the coordinates `(s, t)`
+/// on the reference triangle. The weights sum to 1, so the physical weight of point `q` on a
+/// facet `F` is `w_q |F|`.
+#[derive(Clone, Debug)]
+pub struct FacetRule<const D: usize> {
+    /// Facet parameters, `D − 1` per point: those of point `q` are
+    /// `parameters[q * (D − 1)..(q + 1) * (D − 1)]`.
+    pub parameters: Vec<f64>,
+    /// Weights (sum 1).
+    pub weights: Vec<f64>,
+    /// Degree of exactness.
+    pub degree: usize,
+}
+
+impl<const D: usize> FacetRule<D> {
+    /// Number of points.
+    #[inline]
+    pub fn num_points(&self) -> usize {
+        self.weights.len()
+    }
+    /// The `D − 1` facet parameters of point `q`.
+    #[inline]
+    pub fn parameters_of(&self, q: usize) -> &[f64] {
+        &self.parameters[q * (D - 1)..(q + 1) * (D - 1)]
+    }
+}
+
+impl FacetRule<2> {
+    /// The Gauss rule on the edges of triangles exact to degree `degree`: the points and
+    /// weights of [`IntervalRule::new`].
+    pub fn new(degree: usize) -> Self {
+        let IntervalRule { points, weights } = IntervalRule::new(degree);
+        FacetRule {
+            parameters: points,
+            weights,
+            degree,
+        }
+    }
+    /// The parameter `t_q ∈ [0, 1]` of point `q` along the edge.
+    #[inline]
+    pub fn point(&self, q: usize) -> f64 {
+        self.parameters[q]
+    }
+}
+
+impl FacetRule<3> {
+    /// The rule on the triangle facets of tetrahedra exact to total degree `degree`: the
+    /// reference triangle's rule ([`CellQuadrature<2>`] for [`Triangle`]) with its weights
+    /// doubled to sum 1 (exact in floating point).
+    pub fn new(degree: usize) -> Self {
+        let CellRule {
+            points, weights, ..
+        } = Triangle::rule(degree);
+        FacetRule {
+            parameters: points.iter().flatten().copied().collect(),
+            weights: weights.iter().map(|w| 2.0 * w).collect(),
+            degree,
+        }
+    }
+    /// The coordinates `(s, t)` on the reference triangle of point `q`.
+    #[inline]
+    pub fn point(&self, q: usize) -> [f64; 2] {
+        [self.parameters[2 * q], self.parameters[2 * q + 1]]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,5 +308,51 @@ mod tests {
             .sum();
         let exact = factorial(5) / factorial(7);
         assert!((q - exact).abs() > 1e-8);
+    }
+
+    #[test]
+    fn edge_facet_rule_is_the_interval_rule() {
+        for degree in [1, 4, 7, 10] {
+            let (f, i) = (FacetRule::<2>::new(degree), IntervalRule::new(degree));
+            assert_eq!(f.num_points(), i.points.len());
+            for q in 0..f.num_points() {
+                assert_eq!(f.point(q).to_bits(), i.points[q].to_bits());
+                assert_eq!(f.parameters_of(q), &[i.points[q]]);
+                assert_eq!(f.weights[q].to_bits(), i.weights[q].to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn triangle_facet_rule_exact_per_degree() {
+        // weights sum 1: Σ_q w_q s^a t^b = 2 a! b! / (a+b+2)!
+        for degree in 0..=14 {
+            let r = FacetRule::<3>::new(degree);
+            let total: f64 = r.weights.iter().sum();
+            assert!((total - 1.0).abs() < 1e-15, "deg {degree}: {total}");
+            for a in 0..=degree {
+                for b in 0..=(degree - a) {
+                    let q: f64 = (0..r.num_points())
+                        .map(|q| {
+                            let [s, t] = r.point(q);
+                            r.weights[q] * s.powi(a as i32) * t.powi(b as i32)
+                        })
+                        .sum();
+                    let exact = 2.0 * factorial(a) * factorial(b) / factorial(a + b + 2);
+                    assert!((q - exact).abs() < 2e-15, "deg {degree} s^{a} t^{b}");
+                }
+            }
+            // every point lies in the reference triangle
+            assert!((0..r.num_points()).all(|q| {
+                let [s, t] = r.point(q);
+                s >= 0.0 && t >= 0.0 && s + t <= 1.0 && r.parameters_of(q) == [s, t]
+            }));
+        }
+        // and it can fail: degree 3 misses s^5
+        let r = FacetRule::<3>::new(3);
+        let q: f64 = (0..r.num_points())
+            .map(|q| r.weights[q] * r.point(q)[0].powi(5))
+            .sum();
+        assert!((q - 2.0 * factorial(5) / factorial(7)).abs() > 1e-8);
     }
 }
