@@ -93,7 +93,7 @@ impl PdeProjection {
                                 let lb = LagrangeInterval {
                                     degree: space.degree,
                                 };
-                                lb.eval_into(ft.rule.points[q], &mut fphi);
+                                lb.eval_into(ft.rule.point(q), &mut fphi);
                                 let mut u = [0.0; 2];
                                 for (r, &d) in space.facet_dofs(f).iter().enumerate() {
                                     u[0] += fphi[r] * values[2 * d as usize];
