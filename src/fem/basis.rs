@@ -39,6 +39,17 @@ pub trait CellBasis<const D: usize>: Send + Sync {
     fn grad_into(&self, xi: [f64; D], out: &mut [[f64; D]]);
 }
 
+/// A reference cell with its Lagrange `P_k` basis: what a cell kernel generic over the cell
+/// type sizes its stack buffers with ([`CellBasis::Values`], [`CellBasis::Vectors`]).
+pub trait LagrangeCell<const D: usize>: ReferenceCell<D> {
+    /// The Lagrange basis on this cell.
+    type Basis: CellBasis<D, Cell = Self>;
+}
+
+impl LagrangeCell<2> for Triangle {
+    type Basis = LagrangeTriangle;
+}
+
 /// A fixed-size, zero-initialised stack buffer: the local arrays of the cell kernels, sized by
 /// the basis ([`CellBasis::Values`], [`CellBasis::Vectors`], [`CellBasis::Matrix`]).
 pub trait Buffer<T>: Copy + AsRef<[T]> + AsMut<[T]> {

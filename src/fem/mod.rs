@@ -9,7 +9,9 @@ pub mod tables;
 pub mod tetrahedron;
 pub mod trace;
 
-pub use basis::{dim_pk, Buffer, CellBasis, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
+pub use basis::{
+    dim_pk, Buffer, CellBasis, LagrangeCell, LagrangeInterval, LagrangeTriangle, MAX_BASIS,
+};
 pub use field::DgField;
 pub use quadrature::{
     gauss_legendre, CellQuadrature, CellRule, FacetRule, IntervalRule, TriangleRule,

@@ -149,6 +149,10 @@ impl CellBasis<3> for LagrangeTetrahedron {
     }
 }
 
+impl super::LagrangeCell<3> for Tetrahedron {
+    type Basis = LagrangeTetrahedron;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -150,6 +150,13 @@ impl TraceSpace {
         let m = self.degree + 1;
         self.facet_node[(c * 3 + j) * m + r] as usize
     }
+    /// The facet-node table of cell `c`: entry `j m + r` (`m` = [`TraceSpace::nodes_per_facet`])
+    /// is [`TraceSpace::facet_node`]`(c, j, r)`.
+    #[inline]
+    pub fn cell_facet_nodes(&self, c: usize) -> &[u8] {
+        let s = 3 * (self.degree + 1);
+        &self.facet_node[c * s..(c + 1) * s]
+    }
     /// Global dofs of facet `f` in canonical node order.
     #[inline]
     pub fn facet_dofs(&self, f: usize) -> &[u32] {

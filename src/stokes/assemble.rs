@@ -56,28 +56,18 @@ struct Scratch {
 /// The per-cell data of the element kernels; `previous` is `u*` (load pass only).
 fn cell_data<'a>(
     mesh: &'a Mesh,
-    spaces: &StokesSpaces,
+    spaces: &'a StokesSpaces,
     boundary: &BoundaryData,
     coefficients: &StokesCoefficients<'a>,
     previous: Option<&'a DgField>,
     c: usize,
 ) -> CellData<'a> {
-    let k = spaces.degree;
-    let mut velocity_nodes = [[0; 4]; 3];
-    let mut pressure_nodes = [[0; 4]; 3];
-    let mut free_slip = [false; 3];
-    for j in 0..3 {
-        for r in 0..=k {
-            velocity_nodes[j][r] = spaces.facet_velocity.facet_node(c, j, r);
-            pressure_nodes[j][r] = spaces.facet_pressure.facet_node(c, j, r);
-        }
-        free_slip[j] = boundary.free_slip_facets[mesh.cell_facets[c][j] as usize];
-    }
+    let free_slip = mesh.cell_facets[c].map(|f| boundary.free_slip_facets[f as usize]);
     CellData {
         geometry: mesh.cell_geometry(c),
         facets: mesh.facet_geometry(c),
-        velocity_nodes,
-        pressure_nodes,
+        velocity_nodes: spaces.facet_velocity.cell_facet_nodes(c),
+        pressure_nodes: spaces.facet_pressure.cell_facet_nodes(c),
         free_slip,
         density: coefficients.density.cell(c),
         viscosity: coefficients.viscosity.cell(c),

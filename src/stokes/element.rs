@@ -21,8 +21,15 @@
 
 use super::spaces::StokesSpaces;
 use super::BodyForce;
-use crate::fem::{CellTables, FacetTables, LagrangeInterval, LagrangeTriangle, MAX_BASIS};
-use crate::mesh::{CellGeometry, FacetGeometry};
+use crate::fem::{
+    Buffer, CellBasis, CellTables, FacetTables, LagrangeCell, LagrangeInterval, LagrangeTriangle,
+};
+use crate::mesh::{CellGeometry, FacetGeometry, ReferenceCell, Triangle};
+
+/// The stack buffer of one `D`-vector per cell basis function of the cell `C`.
+type Vectors<const D: usize, C> = <<C as LagrangeCell<D>>::Basis as CellBasis<D>>::Vectors;
+/// The stack buffer of one value per cell basis function of the cell `C`.
+type Values<const D: usize, C> = <<C as LagrangeCell<D>>::Basis as CellBasis<D>>::Values;
 
 /// Polynomial degrees of the coefficient fields of one solve; they fix the quadrature (method.md#quadrature).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -64,10 +71,10 @@ impl QuadratureDegrees {
     }
 }
 
-/// Basis tabulations of every field entering the Stokes kernel, for one set of coefficient
-/// degrees (rebuilt only when those change).
+/// Basis tabulations of every field entering the Stokes kernel in dimension `D`, for one set
+/// of coefficient degrees (rebuilt only when those change).
 #[derive(Clone, Debug)]
-pub struct ElementTables {
+pub struct ElementTables<const D: usize = 2> {
     /// Velocity degree `k`.
     pub degree: usize,
     /// Coefficient degrees these tables were built for.
@@ -75,19 +82,19 @@ pub struct ElementTables {
     /// Rule degrees.
     pub quadrature: QuadratureDegrees,
     /// Cell velocity basis `P_k` at the cell rule.
-    pub velocity: CellTables,
+    pub velocity: CellTables<D>,
     /// Cell pressure basis `P_{k−1}` at the cell rule.
-    pub pressure: CellTables,
+    pub pressure: CellTables<D>,
     /// Density basis at the cell rule.
-    pub density: CellTables,
+    pub density: CellTables<D>,
     /// Viscosity basis at the cell rule.
-    pub viscosity: CellTables,
+    pub viscosity: CellTables<D>,
     /// `u*` basis at the cell rule (unsteady only).
-    pub previous_velocity: Option<CellTables>,
+    pub previous_velocity: Option<CellTables<D>>,
     /// `P_k` cell basis and `P_k` facet basis at the facet rule.
-    pub facet: FacetTables,
+    pub facet: FacetTables<D>,
     /// Viscosity basis at the facet rule.
-    pub facet_viscosity: FacetTables,
+    pub facet_viscosity: FacetTables<D>,
 }
 
 impl ElementTables {
@@ -120,31 +127,32 @@ impl ElementTables {
     }
 }
 
-/// Everything the kernel needs to know about one cell.
+/// Everything the kernel needs to know about one cell of type `C` in dimension `D`.
 #[derive(Clone, Copy, Debug)]
-pub struct CellData<'a> {
+pub struct CellData<'a, const D: usize = 2, C: ReferenceCell<D> = Triangle> {
     /// Affine geometry (`h_K = geometry.diameter`).
-    pub geometry: &'a CellGeometry<2>,
-    /// The three facets seen from this cell.
-    pub facets: &'a [FacetGeometry; 3],
-    /// `velocity_nodes[j][r]`: position in the cell's facet-velocity trace dofs of node `r`
-    /// (canonical order) of local facet `j`.
-    pub velocity_nodes: [[usize; 4]; 3],
+    pub geometry: &'a CellGeometry<D>,
+    /// The facets seen from this cell.
+    pub facets: &'a C::FacetArray<FacetGeometry<D>>,
+    /// `velocity_nodes[j m + r]` (`m` nodes per facet): position in the cell's facet-velocity
+    /// trace dofs of node `r` (canonical order) of local facet `j`
+    /// ([`crate::fem::TraceSpace::cell_facet_nodes`]).
+    pub velocity_nodes: &'a [u8],
     /// Same for the facet pressure.
-    pub pressure_nodes: [[usize; 4]; 3],
+    pub pressure_nodes: &'a [u8],
     /// Whether local facet `j` carries the penalty free-slip term.
-    pub free_slip: [bool; 3],
+    pub free_slip: C::FacetArray<bool>,
     /// Nodal density values of the cell.
     pub density: &'a [f64],
     /// Nodal viscosity values of the cell.
     pub viscosity: &'a [f64],
-    /// Nodal `u*` values of the cell (2 interleaved components), unsteady only.
+    /// Nodal `u*` values of the cell (`D` interleaved components), unsteady only.
     pub previous_velocity: Option<&'a [f64]>,
 }
 
 /// Scalar parameters of the kernel.
 #[derive(Clone, Copy)]
-pub struct KernelParameters<'a> {
+pub struct KernelParameters<'a, const D: usize = 2> {
     /// Interior penalty `α`.
     pub alpha: f64,
     /// Free-slip penalty `P_fs`.
@@ -152,15 +160,15 @@ pub struct KernelParameters<'a> {
     /// `Δt` (`None`: steady).
     pub dt: Option<f64>,
     /// Gravity `g`.
-    pub gravity: [f64; 2],
+    pub gravity: [f64; D],
     /// Extra body force `f(x)`.
-    pub force: Option<BodyForce<'a>>,
+    pub force: Option<BodyForce<'a, D>>,
 }
 
 /// The blocks of method.md#stokes-cell-blocks for one cell, row-major (row = test function).
 #[derive(Clone, Debug, Default)]
 pub struct StokesBlocks {
-    /// Cell velocity unknowns `n_u = 2 dim P_k`.
+    /// Cell velocity unknowns `n_u = D dim P_k`.
     pub nu: usize,
     /// Cell pressure unknowns `n_p = dim P_{k−1}`.
     pub np: usize,
@@ -224,15 +232,25 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// `a · b` of two `D`-vectors, summed in coordinate order (in 2D `a₀b₀ + a₁b₁`).
+#[inline(always)]
+fn dot_d<const D: usize>(a: [f64; D], b: [f64; D]) -> f64 {
+    let mut s = a[0] * b[0];
+    for i in 1..D {
+        s += a[i] * b[i];
+    }
+    s
+}
+
 /// Computes all blocks of method.md#stokes-cell-blocks for one cell into `blocks` (overwritten): the matrix blocks
 /// ([`cell_matrix_blocks`]) and the load `Q_S` ([`cell_load`]). Allocates nothing.
 ///
 /// # Panics
 /// If `blocks` was sized for other spaces than `tables` (a bug, not a data error).
-pub fn cell_blocks(
-    tables: &ElementTables,
-    cell: &CellData,
-    params: &KernelParameters,
+pub fn cell_blocks<const D: usize, C: LagrangeCell<D>>(
+    tables: &ElementTables<D>,
+    cell: &CellData<D, C>,
+    params: &KernelParameters<D>,
     blocks: &mut StokesBlocks,
 ) {
     cell_matrix_blocks(tables, cell, params, blocks);
@@ -241,25 +259,26 @@ pub fn cell_blocks(
 
 /// The velocity rows of the load `Q_S = ∫_K (ρ g + f + ρ u*/Δt)·w` of one cell into `q`
 /// (`n_u`, overwritten). Allocates nothing.
-pub fn cell_load(
-    tables: &ElementTables,
-    cell: &CellData,
-    params: &KernelParameters,
+pub fn cell_load<const D: usize, C: ReferenceCell<D>>(
+    tables: &ElementTables<D>,
+    cell: &CellData<D, C>,
+    params: &KernelParameters<D>,
     q: &mut [f64],
 ) {
     let n = tables.velocity.num_basis;
-    assert_eq!(q.len(), 2 * n);
+    assert_eq!(q.len(), D * n);
     q.iter_mut().for_each(|v| *v = 0.0);
     let geo = cell.geometry;
     for qp in 0..tables.velocity.num_points() {
         let w = tables.velocity.weight(qp, geo);
         let phi = tables.velocity.phi_at(qp);
         let rho = dot(tables.density.phi_at(qp), cell.density);
-        let mut f = [rho * params.gravity[0], rho * params.gravity[1]];
+        let mut f: [f64; D] = std::array::from_fn(|c| rho * params.gravity[c]);
         if let Some(force) = params.force {
             let extra = force(geo.to_physical(tables.velocity.rule.points[qp]));
-            f[0] += extra[0];
-            f[1] += extra[1];
+            for (fc, e) in f.iter_mut().zip(extra) {
+                *fc += e;
+            }
         }
         if let (Some(dt), Some(us), Some(t)) = (
             params.dt,
@@ -268,13 +287,15 @@ pub fn cell_load(
         ) {
             let chi = t.phi_at(qp);
             for (l, x) in chi.iter().enumerate() {
-                f[0] += rho * x * us[2 * l] / dt;
-                f[1] += rho * x * us[2 * l + 1] / dt;
+                for (c, fc) in f.iter_mut().enumerate() {
+                    *fc += rho * x * us[D * l + c] / dt;
+                }
             }
         }
         for i in 0..n {
-            q[2 * i] += w * phi[i] * f[0];
-            q[2 * i + 1] += w * phi[i] * f[1];
+            for (c, fc) in f.iter().enumerate() {
+                q[D * i + c] += w * phi[i] * fc;
+            }
         }
     }
 }
@@ -284,10 +305,10 @@ pub fn cell_load(
 ///
 /// # Panics
 /// If `blocks` was sized for other spaces than `tables` (a bug, not a data error).
-pub fn cell_matrix_blocks(
-    tables: &ElementTables,
-    cell: &CellData,
-    params: &KernelParameters,
+pub fn cell_matrix_blocks<const D: usize, C: LagrangeCell<D>>(
+    tables: &ElementTables<D>,
+    cell: &CellData<D, C>,
+    params: &KernelParameters<D>,
     blocks: &mut StokesBlocks,
 ) {
     let (n, np, m) = (
@@ -297,20 +318,28 @@ pub fn cell_matrix_blocks(
     );
     // k = 1 at compile-time sizes (loops unrolled, indices constant), any other degree at
     // run-time sizes: the same code
-    if (n, np, m) == (3, 1, 2) {
-        matrix_blocks_sized::<3, 1, 2>(tables, cell, params, blocks)
-    } else {
-        matrix_blocks_sized::<0, 0, 0>(tables, cell, params, blocks)
+    match (D, n, np, m) {
+        (2, 3, 1, 2) => matrix_blocks_sized::<D, C, 3, 1, 2>(tables, cell, params, blocks),
+        (3, 4, 1, 3) => matrix_blocks_sized::<D, C, 4, 1, 3>(tables, cell, params, blocks),
+        _ => matrix_blocks_sized::<D, C, 0, 0, 0>(tables, cell, params, blocks),
     }
 }
 
 /// [`cell_matrix_blocks`] with the sizes (cell velocity basis `N`, cell pressure basis `NP`,
-/// facet basis `M`) fixed at compile time, or all `0`: read from `tables`.
+/// facet basis `M`) fixed at compile time, or all `0`: read from `tables`. The velocity has
+/// `D` components (row `D i + c`, column `D j + d`); the stack buffers are those of the cell's
+/// Lagrange basis ([`LagrangeCell`]).
 #[inline(always)]
-fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
-    tables: &ElementTables,
-    cell: &CellData,
-    params: &KernelParameters,
+fn matrix_blocks_sized<
+    const D: usize,
+    C: LagrangeCell<D>,
+    const N: usize,
+    const NP: usize,
+    const M: usize,
+>(
+    tables: &ElementTables<D>,
+    cell: &CellData<D, C>,
+    params: &KernelParameters<D>,
     blocks: &mut StokesBlocks,
 ) {
     let (n, np, m) = if N == 0 {
@@ -322,12 +351,13 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
     } else {
         (N, NP, M)
     };
-    let (nu, nf, nub) = (2 * n, blocks.nf, blocks.nub);
+    let (nu, nf, nub) = (D * n, blocks.nf, blocks.nub);
     assert_eq!(blocks.nu, nu);
     assert_eq!(blocks.np, np);
     blocks.clear();
     let geo = cell.geometry;
-    let mut grad = [[0.0; 2]; MAX_BASIS];
+    let mut grad = Vectors::<D, C>::zeroed();
+    let grad = grad.as_mut();
 
     // ---- cell integrals ----
     for q in 0..tables.velocity.num_points() {
@@ -343,20 +373,25 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
             let gi = grad[i];
             for j in 0..n {
                 let gj = grad[j];
-                let gg = gi[0] * gj[0] + gi[1] * gj[1];
+                let gg = dot_d(gi, gj);
                 let m = mass * phi[i] * phi[j];
-                let (r0, r1) = (2 * i * nu, (2 * i + 1) * nu);
-                blocks.a[r0 + 2 * j] += w * (m + mu * (gg + gj[0] * gi[0]));
-                blocks.a[r0 + 2 * j + 1] += w * mu * gj[0] * gi[1];
-                blocks.a[r1 + 2 * j] += w * mu * gj[1] * gi[0];
-                blocks.a[r1 + 2 * j + 1] += w * (m + mu * (gg + gj[1] * gi[1]));
+                for c in 0..D {
+                    let row = (D * i + c) * nu + D * j;
+                    for d in 0..D {
+                        blocks.a[row + d] += if c == d {
+                            w * (m + mu * (gg + gj[c] * gi[c]))
+                        } else {
+                            w * mu * gj[c] * gi[d]
+                        };
+                    }
+                }
             }
         }
         let psi = tables.pressure.phi_at(q);
         for i in 0..n {
-            for c in 0..2 {
+            for c in 0..D {
                 for l in 0..np {
-                    blocks.b[(2 * i + c) * np + l] -= w * psi[l] * grad[i][c];
+                    blocks.b[(D * i + c) * np + l] -= w * psi[l] * grad[i][c];
                 }
             }
         }
@@ -366,7 +401,7 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
     let h = geo.diameter;
     let ft = &tables.facet;
     debug_assert_eq!(m, ft.num_facet_basis);
-    for j in 0..3 {
+    for j in 0..C::NUM_FACETS {
         let fg = &cell.facets[j];
         let nrm = fg.normal;
         let pfs = if cell.free_slip[j] {
@@ -374,8 +409,8 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
         } else {
             0.0
         };
-        let vnode = &cell.velocity_nodes[j];
-        let pnode = &cell.pressure_nodes[j];
+        let vnode = &cell.velocity_nodes[j * m..(j + 1) * m];
+        let pnode = &cell.pressure_nodes[j * m..(j + 1) * m];
         for q in 0..ft.num_points() {
             let w = ft.weight(q, fg);
             let phi = ft.cell_phi(j, fg, q);
@@ -383,9 +418,10 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
             for (i, g) in grad.iter_mut().enumerate().take(n) {
                 *g = geo.push_gradient(dphi[i]);
             }
-            let mut dn = [0.0; MAX_BASIS];
+            let mut dn = Values::<D, C>::zeroed();
+            let dn = dn.as_mut();
             for i in 0..n {
-                dn[i] = grad[i][0] * nrm[0] + grad[i][1] * nrm[1];
+                dn[i] = dot_d(grad[i], nrm);
             }
             let mu = dot(tables.facet_viscosity.cell_phi(j, fg, q), cell.viscosity);
             let tau = 2.0 * mu * params.alpha / h;
@@ -393,45 +429,48 @@ fn matrix_blocks_sized<const N: usize, const NP: usize, const M: usize>(
             // A_uu facet terms
             for i in 0..n {
                 for jj in 0..n {
-                    for c in 0..2 {
-                        for d in 0..2 {
+                    for c in 0..D {
+                        for d in 0..D {
                             let delta = if c == d { 1.0 } else { 0.0 };
                             let v = -mu * phi[i] * (delta * dn[jj] + nrm[d] * grad[jj][c])
                                 - mu * phi[jj] * (delta * dn[i] + nrm[c] * grad[i][d])
                                 + tau * delta * phi[i] * phi[jj];
-                            blocks.a[(2 * i + c) * nu + 2 * jj + d] += w * v;
+                            blocks.a[(D * i + c) * nu + D * jj + d] += w * v;
                         }
                     }
                 }
             }
             // G_S velocity rows: (w, ū) and (w, p̄)
             for i in 0..n {
-                for c in 0..2 {
-                    let row = (2 * i + c) * nf;
+                for c in 0..D {
+                    let row = (D * i + c) * nf;
                     for r in 0..m {
-                        for d in 0..2 {
+                        let (vr, pr) = (vnode[r] as usize, pnode[r] as usize);
+                        for d in 0..D {
                             let delta = if c == d { 1.0 } else { 0.0 };
                             let v = -tau * delta * phi[i] * phib[r]
                                 + mu * phib[r] * (delta * dn[i] + nrm[c] * grad[i][d]);
-                            blocks.g[row + 2 * vnode[r] + d] += w * v;
+                            blocks.g[row + D * vr + d] += w * v;
                         }
-                        blocks.g[row + nub + pnode[r]] += w * phib[r] * nrm[c] * phi[i];
+                        blocks.g[row + nub + pr] += w * phib[r] * nrm[c] * phi[i];
                     }
                 }
             }
             // B_S: (w̄, ū), (w̄, p̄), (q̄, ū)
             for r in 0..m {
-                for c in 0..2 {
-                    let row = (2 * vnode[r] + c) * nf;
+                let vr = vnode[r] as usize;
+                for c in 0..D {
+                    let row = (D * vr + c) * nf;
                     for s in 0..m {
-                        for d in 0..2 {
+                        let (vs, ps) = (vnode[s] as usize, pnode[s] as usize);
+                        for d in 0..D {
                             let delta = if c == d { 1.0 } else { 0.0 };
                             let v = (tau * delta + pfs * nrm[c] * nrm[d]) * phib[r] * phib[s];
-                            blocks.bf[row + 2 * vnode[s] + d] += w * v;
+                            blocks.bf[row + D * vs + d] += w * v;
                         }
                         let v = -w * phib[s] * nrm[c] * phib[r];
-                        blocks.bf[row + nub + pnode[s]] += v;
-                        blocks.bf[(nub + pnode[s]) * nf + 2 * vnode[r] + c] += v;
+                        blocks.bf[row + nub + ps] += v;
+                        blocks.bf[(nub + ps) * nf + D * vr + c] += v;
                     }
                 }
             }
@@ -454,19 +493,27 @@ mod tests {
 
     fn cell_data<'a>(
         mesh: &'a Mesh,
-        spaces: &StokesSpaces,
+        spaces: &'a StokesSpaces,
         c: usize,
         rho: &'a [f64],
         mu: &'a [f64],
         us: Option<&'a [f64]>,
     ) -> CellData<'a> {
         let k = spaces.degree;
-        let mut vn = [[0; 4]; 3];
-        let mut pn = [[0; 4]; 3];
+        let (vn, pn) = (
+            spaces.facet_velocity.cell_facet_nodes(c),
+            spaces.facet_pressure.cell_facet_nodes(c),
+        );
         for j in 0..3 {
             for r in 0..=k {
-                vn[j][r] = spaces.facet_velocity.facet_node(c, j, r);
-                pn[j][r] = spaces.facet_pressure.facet_node(c, j, r);
+                assert_eq!(
+                    vn[j * (k + 1) + r] as usize,
+                    spaces.facet_velocity.facet_node(c, j, r)
+                );
+                assert_eq!(
+                    pn[j * (k + 1) + r] as usize,
+                    spaces.facet_pressure.facet_node(c, j, r)
+                );
             }
         }
         CellData {
@@ -551,7 +598,12 @@ mod tests {
                 let mut fast = StokesBlocks::new(&spaces);
                 let mut slow = StokesBlocks::new(&spaces);
                 cell_matrix_blocks(&tables, &cd, &params(Some(0.1), 1), &mut fast);
-                matrix_blocks_sized::<0, 0, 0>(&tables, &cd, &params(Some(0.1), 1), &mut slow);
+                matrix_blocks_sized::<2, Triangle, 0, 0, 0>(
+                    &tables,
+                    &cd,
+                    &params(Some(0.1), 1),
+                    &mut slow,
+                );
                 assert_eq!(fast.a, slow.a);
                 assert_eq!(fast.b, slow.b);
                 assert_eq!(fast.g, slow.g);

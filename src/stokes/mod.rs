@@ -127,7 +127,7 @@ pub struct BackwardEuler<'a> {
 }
 
 /// Extra body force `f(x)` per unit volume (not multiplied by ρ).
-pub type BodyForce<'a> = &'a (dyn Fn([f64; 2]) -> [f64; 2] + Sync);
+pub type BodyForce<'a, const D: usize = 2> = &'a (dyn Fn([f64; D]) -> [f64; D] + Sync);
 
 /// The coefficients the condensed Stokes matrix depends on ([`StokesSolver::prepare`]).
 #[derive(Clone, Copy)]
