@@ -167,12 +167,14 @@ pub fn permutation_rank<const D: usize>(p: &[usize; D]) -> usize {
 }
 
 /// The permutation of `0..D` of lexicographic rank `rank < D!` (inverse of
-/// [`permutation_rank`]).
+/// [`permutation_rank`]). Allocates nothing.
+#[inline]
 pub fn permutation_of_rank<const D: usize>(rank: usize) -> [usize; D] {
     assert!(
         rank < factorial(D),
         "rank {rank} of a permutation of {D} items"
     );
+    // the Lehmer code: digit k < D − k counts the unused values below entry k
     let mut digits = [0; D];
     let mut r = rank;
     for k in (0..D).rev() {
@@ -180,8 +182,19 @@ pub fn permutation_of_rank<const D: usize>(rank: usize) -> [usize; D] {
         digits[k] = r % base;
         r /= base;
     }
-    let mut unused: Vec<usize> = (0..D).collect();
-    std::array::from_fn(|k| unused.remove(digits[k]))
+    let mut used = [false; D];
+    std::array::from_fn(|k| {
+        let mut skip = digits[k];
+        let mut v = 0;
+        while used[v] || skip > 0 {
+            if !used[v] {
+                skip -= 1;
+            }
+            v += 1;
+        }
+        used[v] = true;
+        v
+    })
 }
 
 #[cfg(test)]
@@ -270,6 +283,13 @@ mod tests {
         }
         for r in 0..2 {
             assert_eq!(permutation_rank(&permutation_of_rank::<2>(r)), r);
+        }
+        // D = 4: the 24 ranks give 24 distinct permutations, in lexicographic order
+        let all: Vec<[usize; 4]> = (0..24).map(permutation_of_rank::<4>).collect();
+        assert!(all.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!((all[0], all[23]), ([0, 1, 2, 3], [3, 2, 1, 0]));
+        for (r, p) in all.iter().enumerate() {
+            assert_eq!(permutation_rank(p), r);
         }
     }
 }
