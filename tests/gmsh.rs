@@ -615,7 +615,7 @@ fn refuses_unsupported_element_types() {
                 nodes: vec![1, 2, 5, 4],
             },
             "box.msh: $Elements: element type 3 (4-node quadrangle) is not supported; pmflow \
-             reads linear triangles (and tetrahedra with 3D)",
+             reads linear triangles (2D meshes) and linear tetrahedra (3D meshes)",
         ),
         (
             ElementBlock {

@@ -1,6 +1,8 @@
 //! Reader of Gmsh MSH 4.1 meshes (ASCII and binary) into a plain, dimension-aware
-//! [`GmshMesh`]: node coordinates, linear triangles with their region tag, tagged boundary
-//! lines, physical names and periodic links.
+//! [`GmshMesh`]: node coordinates, linear simplices (triangles in 2D, tetrahedra in 3D) with
+//! their region tag, tagged facets (lines in 2D, triangles in 3D), physical names and periodic
+//! links. [`read_msh`] reads a 2D mesh, [`read_msh_3d`] a 3D one; both run the same code,
+//! generic over the dimension `D`.
 //!
 //! The `$Entities`, `$Nodes` and `$Elements` sections are parsed by the `mshio` crate. This
 //! module parses the rest itself, from the raw bytes:
@@ -11,46 +13,56 @@
 //! * the node *tags* of every `$Nodes` block: `mshio` keeps them only when the tags are sparse
 //!   and otherwise assumes that they follow the block order, which the format does not promise.
 //!
-//! What is kept and what is ignored:
-//! * triangles (type 2) of every surface; a cell's tag is the physical tag of its surface, or 0
-//!   when the surface belongs to no physical group;
-//! * lines (type 1) of curves that belong to a physical group, as tagged facets (on the
-//!   boundary or inside, e.g. an interface curve); lines of other curves are ignored, and so
-//!   are points (type 15) and physical points (which need no name);
-//! * only the nodes used by the triangles, renumbered `0..n` in the order of `$Nodes`.
+//! What is kept and what is ignored (the 3D reader in brackets):
+//! * the cells: triangles, type 2, of every surface [tetrahedra, type 4, of every volume]; a
+//!   cell's tag is the physical tag of its surface [volume], or 0 when that belongs to no
+//!   physical group;
+//! * the facets: lines, type 1, of curves [triangles, type 2, of surfaces] that belong to a
+//!   physical group, as tagged facets (on the boundary or inside, e.g. an interface); facet
+//!   elements of other curves [surfaces] are ignored, and so are elements of lower dimension
+//!   (points, type 15 [and lines]) and physical points (which need no name);
+//! * only the nodes used by the cells, renumbered `0..n` in the order of `$Nodes`.
 //!
 //! Everything else is refused with a [`GmshError`] that names the file and the section:
-//! element types other than linear triangles among the 2D elements (and any 3D element, until
-//! tetrahedra come with 3D), lines of higher order on a physical curve, physical groups (of
-//! dimension 1 to 3) without a name, curves or surfaces in two physical groups, degenerate
-//! triangles (`|2 area| ≤ 1e-12 · (longest edge)²`), overlapping triangles (two on the same
-//! side of an edge), edges shared by more than two triangles, tagged lines
-//! that are not edges of the triangulation, triangles outside a plane `z = const`, nodes
-//! referenced but not defined, versions other than 4.1 and files that are not MSH files.
-//! Clockwise triangles are turned counter-clockwise (the convention of `mesh/mod.rs`).
+//! element types other than the linear cell type among the elements of the mesh's dimension
+//! (e.g. quadrangles, second-order triangles [hexahedra, prisms, second-order tetrahedra]),
+//! elements of a higher dimension (tetrahedra in a 2D read), facet elements of higher order on
+//! a physical curve [surface], physical groups (of dimension 1 to 3) without a name, entities
+//! in two physical groups, degenerate cells (`|D! measure| ≤ 1e-12 · (longest edge)^D`),
+//! overlapping cells (two on the same side of their common facet: a folded or inverted cell),
+//! facets shared by more than two cells, tagged facet elements that are not facets of the
+//! cells, triangles outside a plane `z = const` (2D), nodes referenced but not defined,
+//! versions other than 4.1 and files that are not MSH files. Negatively oriented cells
+//! (clockwise triangles, left-handed tetrahedra) are turned positive (the convention of
+//! `mesh/mod.rs`).
 
 use std::collections::HashMap;
 use std::path::Path;
 
+use super::{AffineSimplex, ReferenceCell, Tetrahedron, Triangle};
+
 /// Marks the missing second cell of a boundary edge in [`Edges::cells`].
 pub const NO_CELL: u32 = u32::MAX;
 
-/// A mesh read from a Gmsh MSH 4.1 file.
+/// A mesh read from a Gmsh MSH 4.1 file, with cells of type `C` in dimension `D` (default: a
+/// triangle mesh, as [`read_msh`] gives; [`read_msh_3d`] gives tetrahedra).
 #[derive(Clone, Debug, PartialEq)]
-pub struct GmshMesh {
-    /// Topological dimension of the cells (2: triangles).
+pub struct GmshMesh<const D: usize = 2, C: ReferenceCell<D> = Triangle> {
+    /// Topological dimension of the cells (2: triangles, 3: tetrahedra).
     pub dim: usize,
     /// Coordinates `(x, y, z)` of the nodes used by the cells, numbered `0..n`.
     pub points: Vec<[f64; 3]>,
     /// Gmsh node tag of each point (for messages that refer to the file).
     pub node_tags: Vec<u64>,
-    /// Linear triangles (indices into `points`), counter-clockwise in the x–y plane.
-    pub cells: Vec<[u32; 3]>,
-    /// Physical tag of each cell's surface; 0 when the surface is in no physical group.
+    /// Linear cells (indices into `points`), positively oriented: counter-clockwise triangles
+    /// in the x–y plane, right-handed tetrahedra.
+    pub cells: Vec<C::VertexArray<u32>>,
+    /// Physical tag of each cell's surface (volume); 0 when it is in no physical group.
     pub cell_tags: Vec<i32>,
-    /// Lines of physical curves (indices into `points`); every one is an edge of `cells`.
-    pub facets: Vec<[u32; 2]>,
-    /// Physical tag of each facet's curve.
+    /// Facet elements of physical curves (surfaces), as indices into `points`; every one is a
+    /// facet of `cells`.
+    pub facets: Vec<[u32; D]>,
+    /// Physical tag of each facet's curve (surface).
     pub facet_tags: Vec<i32>,
     /// The `$PhysicalNames` section.
     pub physical_names: Vec<PhysicalName>,
@@ -163,7 +175,7 @@ pub enum GmshError {
     /// An element type pmflow cannot use.
     #[error(
         "{file}: $Elements: element type {code} ({name}) is not supported; pmflow reads linear \
-         triangles (and tetrahedra with 3D)"
+         triangles (2D meshes) and linear tetrahedra (3D meshes)"
     )]
     UnsupportedElement {
         /// The file.
@@ -186,15 +198,21 @@ pub enum GmshError {
         /// Its physical tag.
         tag: i32,
     },
-    /// A triangle of (nearly) zero area: `|2 area| ≤ 1e-12 · (longest edge)²`.
-    #[error("{file}: $Elements: triangle {element} is degenerate (signed area {area:e})")]
+    /// A cell of (nearly) zero measure: `|D! measure| ≤ 1e-12 · (longest edge)^D` (a
+    /// triangle's doubled area, a tetrahedron's volume times 6).
+    #[error(
+        "{file}: $Elements: {} {element} is degenerate (signed {} {area:e})",
+        cell_word(*.dim), measure_word(*.dim)
+    )]
     DegenerateElement {
         /// The file.
         file: String,
         /// Gmsh element tag.
         element: u64,
-        /// Its signed area.
+        /// Its signed measure (area of a triangle, volume of a tetrahedron).
         area: f64,
+        /// Dimension of the cell (2: triangle, 3: tetrahedron).
+        dim: usize,
     },
     /// A node tag used but not defined in `$Nodes`.
     #[error("{file}: {section}: {referrer} uses node {node}, which $Nodes does not define")]
@@ -224,6 +242,20 @@ pub enum GmshError {
         /// Number of triangles on the edge.
         count: usize,
     },
+    /// A triangle face with more than two tetrahedra (3D meshes).
+    #[error(
+        "{file}: $Elements: face with nodes {} is shared by {count} tetrahedra; a face may belong \
+         to at most two cells",
+        node_list(.nodes)
+    )]
+    SharedFace {
+        /// The file.
+        file: String,
+        /// The three Gmsh node tags of the face.
+        nodes: [u64; 3],
+        /// Number of tetrahedra on the face.
+        count: usize,
+    },
     /// A cell that repeats a vertex (given to [`edge_connectivity`]).
     #[error("cell {cell} repeats a vertex: {vertices:?}")]
     RepeatedVertex {
@@ -234,38 +266,37 @@ pub enum GmshError {
     },
 }
 
-impl GmshMesh {
-    /// The pmflow [`Mesh`](super::Mesh) of this file: the triangles with their regions (the
-    /// physical surfaces; surfaces in no group form an unnamed region), the lines of physical
-    /// curves as tagged facets, and one periodic translation per distinct translation of the
-    /// curve links of `$Periodic` (from the link's affine map, else from its first node pair).
+impl<const D: usize, C: AffineSimplex<D>> GmshMesh<D, C> {
+    /// The pmflow [`Mesh`](super::Mesh) of this file: the cells with their regions (the
+    /// physical surfaces in 2D, volumes in 3D; cells in no group form an unnamed region), the
+    /// facet elements of physical curves (surfaces) as tagged facets, and one periodic
+    /// translation per distinct translation of the curve (surface) links of `$Periodic` (from
+    /// the link's affine map, else from its first node pair). In 3D, the points keep all three
+    /// coordinates; in 2D, `z` is dropped.
     ///
     /// # Errors
-    /// Whatever [`Mesh::new`](super::Mesh::new) refuses, and a periodic link whose nodes the
-    /// translations do not identify.
-    pub fn to_mesh(&self) -> Result<super::Mesh, super::MeshError> {
+    /// Whatever [`Mesh::from_data`](super::Mesh::from_data) refuses, and a periodic link whose
+    /// nodes the translations do not identify.
+    pub fn to_mesh(&self) -> Result<super::Mesh<D, C>, super::MeshError> {
         use super::{MeshData, MeshError, PeriodicTranslation, Tag};
-        let mut vertices: Vec<[f64; 2]> = self.points.iter().map(|p| [p[0], p[1]]).collect();
+        let mut vertices: Vec<[f64; D]> = self
+            .points
+            .iter()
+            .map(|p| std::array::from_fn(|a| p[a]))
+            .collect();
         // Gmsh places a periodic copy's nodes at the master's plus the translation only to
         // about 1e-12; put them there exactly (in link order: masters before their copies), so
         // that the two facets of a periodic pair have the same geometry to the last bit.
         let scale0 = bounding_scale(&vertices);
         for link in &self.periodic {
-            let Some(&[s0, m0]) = link.nodes.first() else {
+            let Some(t) = link_translation(link, &vertices) else {
                 continue;
-            };
-            let t = match &link.affine {
-                Some(m) => [m[3], m[7]],
-                None => {
-                    let (x, y) = (vertices[s0 as usize], vertices[m0 as usize]);
-                    [x[0] - y[0], x[1] - y[1]]
-                }
             };
             for &[s, m] in &link.nodes {
                 let y = vertices[m as usize];
-                let snapped = [y[0] + t[0], y[1] + t[1]];
+                let snapped: [f64; D] = std::array::from_fn(|a| y[a] + t[a]);
                 let x = vertices[s as usize];
-                if (x[0] - snapped[0]).hypot(x[1] - snapped[1]) <= 1e-9 * scale0 {
+                if distance(x, snapped) <= 1e-9 * scale0 {
                     vertices[s as usize] = snapped;
                 }
             }
@@ -284,7 +315,7 @@ impl GmshMesh {
             let r = *region_of.entry(t).or_insert_with(|| {
                 regions.push(Tag {
                     id: t,
-                    name: name_of(2, t).unwrap_or_default(),
+                    name: name_of(D, t).unwrap_or_default(),
                 });
                 (regions.len() - 1) as u32
             });
@@ -293,36 +324,31 @@ impl GmshMesh {
         let mut facet_tags: Vec<Tag> = Vec::new();
         let mut tag_of: HashMap<i32, u32> = HashMap::new();
         let mut tagged_facets = Vec::with_capacity(self.facets.len());
-        for (&[a, b], &t) in self.facets.iter().zip(&self.facet_tags) {
+        for (&facet, &t) in self.facets.iter().zip(&self.facet_tags) {
             let i = *tag_of.entry(t).or_insert_with(|| {
                 facet_tags.push(Tag {
                     id: t,
-                    name: name_of(1, t).unwrap_or_else(|| format!("curve group {t}")),
+                    name: name_of(D - 1, t)
+                        .unwrap_or_else(|| format!("{} group {t}", entity_word(D - 1))),
                 });
                 (facet_tags.len() - 1) as u32
             });
-            tagged_facets.push(([a, b], i));
+            tagged_facets.push((facet, i));
         }
         let scale = bounding_scale(&vertices);
-        let mut periodic: Vec<PeriodicTranslation> = Vec::new();
-        for link in self.periodic.iter().filter(|l| l.dim == 1) {
-            let translation = match (&link.affine, link.nodes.first()) {
-                (Some(m), _) => [m[3], m[7]],
-                (None, Some(&[s, m])) => {
-                    let (x, y) = (vertices[s as usize], vertices[m as usize]);
-                    [x[0] - y[0], x[1] - y[1]]
-                }
-                (None, None) => continue,
+        let mut periodic: Vec<PeriodicTranslation<D>> = Vec::new();
+        for link in self.periodic.iter().filter(|l| l.dim + 1 == D) {
+            let Some(translation) = link_translation(link, &vertices) else {
+                continue;
             };
-            let known = periodic.iter().any(|p| {
-                (p.translation[0] - translation[0]).hypot(p.translation[1] - translation[1])
-                    <= 1e-9 * scale
-            });
+            let known = periodic
+                .iter()
+                .any(|p| distance(p.translation, translation) <= 1e-9 * scale);
             if !known {
                 periodic.push(PeriodicTranslation { translation });
             }
         }
-        let mesh = super::Mesh::new(MeshData {
+        let mesh = super::Mesh::from_data(MeshData {
             vertices,
             cells: self.cells.clone(),
             cell_regions,
@@ -349,9 +375,31 @@ impl GmshMesh {
     }
 }
 
-fn bounding_scale(vertices: &[[f64; 2]]) -> f64 {
+/// The translation of a periodic link in the first `D` coordinates: its affine map's, else
+/// that of its first node pair (`None` without either).
+fn link_translation<const D: usize>(
+    link: &PeriodicLink,
+    vertices: &[[f64; D]],
+) -> Option<[f64; D]> {
+    match (&link.affine, link.nodes.first()) {
+        (Some(m), _) => Some(std::array::from_fn(|a| m[4 * a + 3])),
+        (None, Some(&[s, m])) => {
+            let (x, y) = (vertices[s as usize], vertices[m as usize]);
+            Some(std::array::from_fn(|a| x[a] - y[a]))
+        }
+        (None, None) => None,
+    }
+}
+
+/// Euclidean distance by repeated `hypot` (in 2D exactly `(x0 − y0).hypot(x1 − y1)`).
+fn distance<const D: usize>(x: [f64; D], y: [f64; D]) -> f64 {
+    (0..D).fold(0.0, |s: f64, a| s.hypot(x[a] - y[a]))
+}
+
+/// The largest extent of the bounding box.
+fn bounding_scale<const D: usize>(vertices: &[[f64; D]]) -> f64 {
     let [lo, hi] = super::bounding_box(vertices);
-    (hi[0] - lo[0]).max(hi[1] - lo[1])
+    (0..D).fold(f64::NEG_INFINITY, |s, a| s.max(hi[a] - lo[a]))
 }
 
 fn in_file(file: &Option<String>) -> String {
@@ -361,19 +409,74 @@ fn in_file(file: &Option<String>) -> String {
     }
 }
 
-/// Reads a Gmsh MSH 4.1 file (ASCII or binary). See the module documentation for what is kept
-/// and what is refused.
+/// `a, b and c`: node tags for messages.
+fn node_list(nodes: &[u64]) -> String {
+    let items: Vec<String> = nodes.iter().map(u64::to_string).collect();
+    match items.split_last() {
+        Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+        _ => items.join(""),
+    }
+}
+
+/// The cell of a mesh of dimension `dim`, for messages.
+fn cell_word(dim: usize) -> &'static str {
+    if dim == 3 {
+        "tetrahedron"
+    } else {
+        "triangle"
+    }
+}
+
+/// What the measure of a cell of dimension `dim` is called, for messages.
+fn measure_word(dim: usize) -> &'static str {
+    if dim == 3 {
+        "volume"
+    } else {
+        "area"
+    }
+}
+
+/// Reads a Gmsh MSH 4.1 file (ASCII or binary) of a 2D triangle mesh. See the module
+/// documentation for what is kept and what is refused.
 pub fn read_msh(path: &Path) -> Result<GmshMesh, GmshError> {
+    let (file, bytes) = read_file(path)?;
+    from_bytes(&file, &bytes)
+}
+
+/// Reads a Gmsh MSH 4.1 file (ASCII or binary) of a 3D tetrahedral mesh. See the module
+/// documentation for what is kept and what is refused.
+pub fn read_msh_3d(path: &Path) -> Result<GmshMesh<3, Tetrahedron>, GmshError> {
+    let (file, bytes) = read_file(path)?;
+    from_bytes_3d(&file, &bytes)
+}
+
+/// The file's name (for messages) and its bytes.
+fn read_file(path: &Path) -> Result<(String, Vec<u8>), GmshError> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| GmshError::Io {
         file: file.clone(),
         source,
     })?;
-    from_bytes(&file, &bytes)
+    Ok((file, bytes))
 }
 
-/// Reads an MSH 4.1 file from memory; `file` names it in error messages.
+/// Reads an MSH 4.1 file of a 2D triangle mesh from memory; `file` names it in error
+/// messages.
 pub fn from_bytes(file: &str, bytes: &[u8]) -> Result<GmshMesh, GmshError> {
+    read_simplices(file, bytes)
+}
+
+/// Reads an MSH 4.1 file of a 3D tetrahedral mesh from memory; `file` names it in error
+/// messages.
+pub fn from_bytes_3d(file: &str, bytes: &[u8]) -> Result<GmshMesh<3, Tetrahedron>, GmshError> {
+    read_simplices(file, bytes)
+}
+
+/// The reader of both dimensions.
+fn read_simplices<const D: usize, C: AffineSimplex<D>>(
+    file: &str,
+    bytes: &[u8],
+) -> Result<GmshMesh<D, C>, GmshError> {
     let header = parse_header(file, bytes)?;
     let sections = split_sections(file, bytes, header.body_start)?;
     let physical_names = match find_section(file, &sections, "PhysicalNames")? {
@@ -387,7 +490,7 @@ pub fn from_bytes(file: &str, bytes: &[u8]) -> Result<GmshMesh, GmshError> {
         .ok_or_else(|| malformed(file, "$Elements", "missing section"))?;
     check_element_header(header.reader(file, "$Elements", elements.body))?;
     let msh = parse_with_mshio(file, bytes, &sections)?;
-    let mut mesh = build(file, &msh, &node_tags, physical_names)?;
+    let mut mesh = build::<D, C>(file, &msh, &node_tags, physical_names)?;
     if let Some(s) = find_section(file, &sections, "Periodic")? {
         let links = parse_periodic(header.reader(file, "$Periodic", s.body))?;
         mesh.periodic = resolve_periodic(file, links, &mesh, &node_tags)?;
@@ -1040,12 +1143,12 @@ fn entity_groups(file: &str, msh: &Msh) -> Result<HashMap<(usize, i32), Option<i
     Ok(map)
 }
 
-fn build(
+fn build<const D: usize, C: AffineSimplex<D>>(
     file: &str,
     msh: &Msh,
     node_tags: &[Vec<u64>],
     physical_names: Vec<PhysicalName>,
-) -> Result<GmshMesh, GmshError> {
+) -> Result<GmshMesh<D, C>, GmshError> {
     // Coordinates in file order, with the tags from our own scan of $Nodes.
     let nodes = msh
         .data
@@ -1092,6 +1195,7 @@ fn build(
         }
     }
     let has_entities = msh.data.entities.is_some();
+    let shape = Shape::of(D);
 
     // Elements.
     let elements = msh
@@ -1099,11 +1203,11 @@ fn build(
         .elements
         .as_ref()
         .ok_or_else(|| malformed(file, "$Elements", "missing section"))?;
-    let mut tri_nodes: Vec<[u32; 3]> = Vec::new();
-    let mut tri_elem: Vec<u64> = Vec::new();
+    let mut cell_nodes: Vec<C::VertexArray<u32>> = Vec::new();
+    let mut cell_elem: Vec<u64> = Vec::new();
     let mut cell_tags: Vec<i32> = Vec::new();
-    let mut line_nodes: Vec<[u32; 2]> = Vec::new();
-    let mut line_elem: Vec<u64> = Vec::new();
+    let mut facet_nodes: Vec<[u32; D]> = Vec::new();
+    let mut facet_elem: Vec<u64> = Vec::new();
     let mut facet_tags: Vec<i32> = Vec::new();
     let lookup = |element: u64, tag: u64| {
         index.get(tag).ok_or_else(|| GmshError::UndefinedNode {
@@ -1157,53 +1261,66 @@ fn build(
             code,
             name: name.clone(),
         };
-        match dim {
-            0 => {}
-            1 => {
-                let Some(group) = group else { continue };
-                if block.element_type != mshio::ElementType::Lin2 {
+        if dim + 1 < D {
+            // points (and lines in 3D)
+            continue;
+        }
+        if dim > D {
+            return Err(unsupported());
+        }
+        if dim + 1 == D {
+            let Some(group) = group else { continue };
+            if block.element_type != shape.facet_type {
+                return Err(unsupported());
+            }
+            for e in &block.elements {
+                if e.nodes.len() != D {
                     return Err(unsupported());
                 }
-                for e in &block.elements {
-                    let [a, b] = e.nodes[..] else {
-                        return Err(unsupported());
-                    };
-                    line_nodes.push([lookup(e.element_tag, a)?, lookup(e.element_tag, b)?]);
-                    line_elem.push(e.element_tag);
-                    facet_tags.push(group);
+                let mut f = [0u32; D];
+                for (slot, &n) in f.iter_mut().zip(&e.nodes) {
+                    *slot = lookup(e.element_tag, n)?;
                 }
+                facet_nodes.push(f);
+                facet_elem.push(e.element_tag);
+                facet_tags.push(group);
             }
-            2 => {
-                if block.element_type != mshio::ElementType::Tri3 {
+        } else {
+            if block.element_type != shape.cell_type {
+                return Err(unsupported());
+            }
+            let tag = group.unwrap_or(0);
+            cell_nodes.reserve(block.elements.len());
+            for e in &block.elements {
+                if e.nodes.len() != C::NUM_VERTICES {
                     return Err(unsupported());
                 }
-                let tag = group.unwrap_or(0);
-                tri_nodes.reserve(block.elements.len());
-                for e in &block.elements {
-                    let [a, b, c] = e.nodes[..] else {
-                        return Err(unsupported());
-                    };
-                    let t = e.element_tag;
-                    tri_nodes.push([lookup(t, a)?, lookup(t, b)?, lookup(t, c)?]);
-                    tri_elem.push(t);
-                    cell_tags.push(tag);
+                let t = e.element_tag;
+                let mut c = C::vertex_array(|_| 0u32);
+                for (i, &n) in e.nodes.iter().enumerate() {
+                    c[i] = lookup(t, n)?;
                 }
+                cell_nodes.push(c);
+                cell_elem.push(t);
+                cell_tags.push(tag);
             }
-            _ => return Err(unsupported()),
         }
     }
-    if tri_nodes.is_empty() {
+    if cell_nodes.is_empty() {
         return Err(malformed(
             file,
             "$Elements",
-            "the mesh has no triangles (element type 2)",
+            format!(
+                "the mesh has no {} (element type {})",
+                shape.cells, shape.cell_code
+            ),
         ));
     }
 
-    // Keep the nodes used by the triangles, in file order.
+    // Keep the nodes used by the cells, in file order.
     let mut new_index = vec![u32::MAX; coords.len()];
-    for t in &tri_nodes {
-        for &v in t {
+    for t in &cell_nodes {
+        for &v in t.as_ref() {
             new_index[v as usize] = 0;
         }
     }
@@ -1216,94 +1333,144 @@ fn build(
             kept_tags.push(all_tags[i]);
         }
     }
-    check_points(file, &points, &kept_tags)?;
+    check_points(file, &points, &kept_tags, D == 2)?;
 
-    // Cells: counter-clockwise, not degenerate.
-    let mut cells = Vec::with_capacity(tri_nodes.len());
-    for (t, &elem) in tri_nodes.iter().zip(&tri_elem) {
-        let mut c = t.map(|v| new_index[v as usize]);
-        let [p, q, r] = c.map(|v| points[v as usize]);
-        let det = (q[0] - p[0]) * (r[1] - p[1]) - (r[0] - p[0]) * (q[1] - p[1]);
-        let d2 = |a: [f64; 3], b: [f64; 3]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-        let longest = d2(p, q).max(d2(q, r)).max(d2(r, p));
-        if !(det.abs() > 1e-12 * longest) {
+    // Cells: positively oriented, not degenerate.
+    let mut cells = Vec::with_capacity(cell_nodes.len());
+    for (t, &elem) in cell_nodes.iter().zip(&cell_elem) {
+        let mut c = C::vertex_array(|i| new_index[t[i] as usize]);
+        let x = C::vertex_array(|i| -> [f64; D] {
+            let p = points[c[i] as usize];
+            std::array::from_fn(|a| p[a])
+        });
+        let measure = C::signed_measure(&x);
+        // squared longest edge
+        let mut longest: f64 = 0.0;
+        for a in 0..C::NUM_VERTICES {
+            for b in a + 1..C::NUM_VERTICES {
+                let mut d2 = 0.0;
+                for k in 0..D {
+                    d2 += (x[a][k] - x[b][k]).powi(2);
+                }
+                longest = longest.max(d2);
+            }
+        }
+        let mut size = longest.powi((D / 2) as i32);
+        if D % 2 == 1 {
+            size *= longest.sqrt();
+        }
+        let factorial = (2..=D).fold(1.0, |f, k| f * k as f64);
+        if !((factorial * measure).abs() > 1e-12 * size) {
             return Err(GmshError::DegenerateElement {
                 file: file.to_string(),
                 element: elem,
-                area: 0.5 * det,
+                area: measure,
+                dim: D,
             });
         }
-        if det < 0.0 {
-            c.swap(1, 2);
+        if measure < 0.0 {
+            C::reorient(&mut c);
         }
         cells.push(c);
     }
 
-    // Edges: at most two triangles each, on opposite sides.
-    let edges = edge_connectivity(&cells).map_err(|e| match e {
-        GmshError::SharedEdge { nodes, count, .. } => GmshError::SharedEdge {
-            file: Some(file.to_string()),
-            nodes: nodes.map(|v| kept_tags[v as usize]),
-            count,
+    // Facets of the cells: at most two cells each, on opposite sides.
+    let adjacency = facet_adjacency::<D, C>(&cells).map_err(|e| match e {
+        AdjacencyError::Shared { vertices, count } => {
+            let nodes: Vec<u64> = vertices.iter().map(|&v| kept_tags[v as usize]).collect();
+            match nodes[..] {
+                [a, b, c] => GmshError::SharedFace {
+                    file: file.to_string(),
+                    nodes: [a, b, c],
+                    count,
+                },
+                _ => GmshError::SharedEdge {
+                    file: Some(file.to_string()),
+                    nodes: [nodes[0], nodes[nodes.len() - 1]],
+                    count,
+                },
+            }
+        }
+        // a repeated vertex makes a degenerate cell, refused above
+        AdjacencyError::Repeated { cell } => GmshError::DegenerateElement {
+            file: file.to_string(),
+            element: cell_elem[cell],
+            area: 0.0,
+            dim: D,
         },
-        other => other,
+        AdjacencyError::TooMany => malformed(
+            file,
+            "$Elements",
+            format!(
+                "{} {} are more than pmflow can index",
+                cells.len(),
+                shape.cells
+            ),
+        ),
     })?;
-    for e in 0..edges.len() {
-        let [c0, c1] = edges.cells[e];
+    for f in 0..adjacency.vertices.len() {
+        let [c0, c1] = adjacency.cells[f];
         if c1 == NO_CELL {
             continue;
         }
-        let [l0, l1] = edges.local[e];
-        let from = |c: u32, l: u8| cells[c as usize][(l as usize + 1) % 3];
-        if from(c0, l0) == from(c1, l1) {
-            let [a, b] = edges.vertices[e].map(|v| kept_tags[v as usize]);
+        let [l0, l1] = adjacency.local[f];
+        if outward_parity::<D, C>(&cells[c0 as usize], l0 as usize)
+            == outward_parity::<D, C>(&cells[c1 as usize], l1 as usize)
+        {
+            let nodes = adjacency.vertices[f].map(|v| kept_tags[v as usize]);
             return Err(malformed(
                 file,
                 "$Elements",
                 format!(
-                    "triangles {} and {} overlap: both lie on the same side of their edge between \
-                     nodes {a} and {b}",
-                    tri_elem[c0 as usize], tri_elem[c1 as usize]
+                    "{} {} and {} overlap: both lie on the same side of their {} {}",
+                    shape.cells,
+                    cell_elem[c0 as usize],
+                    cell_elem[c1 as usize],
+                    shape.facet_with_nodes,
+                    node_list(&nodes)
                 ),
             ));
         }
     }
 
-    // Facets: edges of the triangulation, each tagged once.
-    let mut facets = Vec::with_capacity(line_nodes.len());
-    let mut tagged = vec![false; edges.len()];
-    for (l, &elem) in line_nodes.iter().zip(&line_elem) {
-        let [a, b] = l.map(|v| new_index[v as usize]);
-        let found = if a == u32::MAX || b == u32::MAX {
+    // Tagged facets: facets of the cells, each tagged once.
+    let mut facets = Vec::with_capacity(facet_nodes.len());
+    let mut tagged = vec![false; adjacency.vertices.len()];
+    for (l, &elem) in facet_nodes.iter().zip(&facet_elem) {
+        let v = l.map(|v| new_index[v as usize]);
+        let found = if v.contains(&u32::MAX) {
             None
         } else {
-            edges.find(a, b)
+            adjacency.find(v)
         };
-        let Some(e) = found else {
+        let nodes: Vec<String> = l
+            .iter()
+            .map(|&v| all_tags[v as usize].to_string())
+            .collect();
+        let what = format!(
+            "{} {elem} (nodes {})",
+            shape.facet_element,
+            nodes.join(", ")
+        );
+        let Some(f) = found else {
             return Err(malformed(
                 file,
                 "$Elements",
-                format!(
-                    "line {elem} (nodes {}, {}) is not an edge of any triangle",
-                    all_tags[l[0] as usize], all_tags[l[1] as usize]
-                ),
+                format!("{what} is not {} of any {}", shape.a_facet, cell_word(D)),
             ));
         };
-        if std::mem::replace(&mut tagged[e], true) {
+        if std::mem::replace(&mut tagged[f], true) {
             return Err(malformed(
                 file,
                 "$Elements",
-                format!(
-                    "line {elem} (nodes {}, {}) repeats an edge that is already tagged",
-                    all_tags[l[0] as usize], all_tags[l[1] as usize]
-                ),
+                format!("{what} repeats {} that is already tagged", shape.a_facet),
             ));
         }
-        facets.push([a, b]);
+        facets.push(v);
     }
 
     Ok(GmshMesh {
-        dim: 2,
+        dim: D,
         points,
         node_tags: kept_tags,
         cells,
@@ -1315,8 +1482,80 @@ fn build(
     })
 }
 
-/// Finite coordinates, all in one plane `z = const`.
-fn check_points(file: &str, points: &[[f64; 3]], tags: &[u64]) -> Result<(), GmshError> {
+/// The element types and the words for messages of the cells and facets of one dimension.
+struct Shape {
+    /// Cell element type.
+    cell_type: mshio::ElementType,
+    /// Its Gmsh number.
+    cell_code: i32,
+    /// Facet element type.
+    facet_type: mshio::ElementType,
+    /// Cells, plural.
+    cells: &'static str,
+    /// What a facet element is.
+    facet_element: &'static str,
+    /// A facet of a cell, with its article.
+    a_facet: &'static str,
+    /// A facet, followed by its nodes.
+    facet_with_nodes: &'static str,
+}
+
+impl Shape {
+    /// Triangles in 2D, tetrahedra in 3D.
+    fn of(dim: usize) -> Shape {
+        if dim == 3 {
+            Shape {
+                cell_type: mshio::ElementType::Tet4,
+                cell_code: 4,
+                facet_type: mshio::ElementType::Tri3,
+                cells: "tetrahedra",
+                facet_element: "triangle",
+                a_facet: "a face",
+                facet_with_nodes: "face with nodes",
+            }
+        } else {
+            Shape {
+                cell_type: mshio::ElementType::Tri3,
+                cell_code: 2,
+                facet_type: mshio::ElementType::Lin2,
+                cells: "triangles",
+                facet_element: "line",
+                a_facet: "an edge",
+                facet_with_nodes: "edge between nodes",
+            }
+        }
+    }
+}
+
+/// Whether the vertex order of local facet `j` of a positively oriented cell, turned to the
+/// outward orientation, is an odd permutation of its sorted vertex indices. The local order
+/// (mesh/reference.rs) is outward for every facet of a triangle and for the even facets of a
+/// tetrahedron (it is the cyclic shift of the cell's order by `j`, of parity `j D`). The two
+/// cells of a facet lie on opposite sides of it exactly when their outward orders of it differ
+/// by an odd permutation.
+fn outward_parity<const D: usize, C: ReferenceCell<D>>(
+    cell: &C::VertexArray<u32>,
+    j: usize,
+) -> bool {
+    let local = C::facet_vertices(j);
+    let mut odd = (j * D) % 2 == 1;
+    for a in 0..D {
+        for b in a + 1..D {
+            if cell[local[a]] > cell[local[b]] {
+                odd = !odd;
+            }
+        }
+    }
+    odd
+}
+
+/// Finite coordinates and, for a 2D mesh (`planar`), all in one plane `z = const`.
+fn check_points(
+    file: &str,
+    points: &[[f64; 3]],
+    tags: &[u64],
+    planar: bool,
+) -> Result<(), GmshError> {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for (p, &tag) in points.iter().zip(tags) {
@@ -1333,7 +1572,7 @@ fn check_points(file: &str, points: &[[f64; 3]], tags: &[u64]) -> Result<(), Gms
         }
     }
     let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
-    if hi[2] - lo[2] > 1e-12 * extent {
+    if planar && hi[2] - lo[2] > 1e-12 * extent {
         return Err(malformed(
             file,
             "$Nodes",
@@ -1396,10 +1635,10 @@ fn parse_periodic(mut r: Reader) -> Result<Vec<RawLink>, GmshError> {
     Ok(links)
 }
 
-fn resolve_periodic(
+fn resolve_periodic<const D: usize, C: ReferenceCell<D>>(
     file: &str,
     links: Vec<RawLink>,
-    mesh: &GmshMesh,
+    mesh: &GmshMesh<D, C>,
     node_tags: &[Vec<u64>],
 ) -> Result<Vec<PeriodicLink>, GmshError> {
     let section = "$Periodic";
@@ -1439,7 +1678,10 @@ fn resolve_periodic(
                         return Err(malformed(
                             file,
                             section,
-                            format!("{who} uses node {tag}, which is not a vertex of any triangle"),
+                            format!(
+                                "{who} uses node {tag}, which is not a vertex of any {}",
+                                cell_word(D)
+                            ),
                         ))
                     }
                     None => {
@@ -1493,35 +1735,90 @@ fn resolve_periodic(
 /// `(min, max)` vertex pairs of all triangle sides. Refuses edges with more than two triangles
 /// and triangles that repeat a vertex; orientation is not looked at.
 pub fn edge_connectivity(cells: &[[u32; 3]]) -> Result<Edges, GmshError> {
-    if cells.len() > (u32::MAX / 3) as usize {
-        return Err(GmshError::Malformed {
+    let adjacency = facet_adjacency::<2, Triangle>(cells).map_err(|e| match e {
+        AdjacencyError::TooMany => GmshError::Malformed {
             file: "edge_connectivity".to_string(),
             section: "cells".to_string(),
             message: format!("{} triangles are more than pmflow can index", cells.len()),
-        });
+        },
+        AdjacencyError::Repeated { cell } => GmshError::RepeatedVertex {
+            cell,
+            vertices: cells[cell],
+        },
+        AdjacencyError::Shared { vertices, count } => GmshError::SharedEdge {
+            file: None,
+            nodes: [vertices[0], vertices[1]].map(u64::from),
+            count,
+        },
+    })?;
+    Ok(Edges {
+        vertices: adjacency.vertices,
+        cells: adjacency.cells,
+        local: adjacency.local,
+        cell_edges: adjacency.cell_facets,
+    })
+}
+
+/// Facet connectivity of a simplex mesh in any dimension ([`Edges`] is its public 2D form).
+struct Adjacency<const D: usize, C: ReferenceCell<D>> {
+    /// Vertices of each facet, sorted; facets are sorted by them.
+    vertices: Vec<[u32; D]>,
+    /// The cells on each facet, in increasing order; `[c, NO_CELL]` on the boundary.
+    cells: Vec<[u32; 2]>,
+    /// Local index of the facet in each of its cells.
+    local: Vec<[u8; 2]>,
+    /// For each cell, its facets; entry `j` is the facet opposite local vertex `j`.
+    cell_facets: Vec<C::FacetArray<u32>>,
+}
+
+impl<const D: usize, C: ReferenceCell<D>> Adjacency<D, C> {
+    /// The facet with vertices `v` (any order), if there is one.
+    fn find(&self, mut v: [u32; D]) -> Option<usize> {
+        v.sort_unstable();
+        self.vertices.binary_search(&v).ok()
     }
-    // (edge key, 3 · cell + local edge)
-    let mut sides: Vec<(u64, u32)> = Vec::with_capacity(3 * cells.len());
-    for (c, t) in cells.iter().enumerate() {
-        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
-            return Err(GmshError::RepeatedVertex {
-                cell: c,
-                vertices: *t,
-            });
+}
+
+/// Why [`facet_adjacency`] refused the cells (vertex indices; the callers word the error).
+enum AdjacencyError {
+    /// More cells than `u32` indices can number with their local facets.
+    TooMany,
+    /// Cell `cell` repeats a vertex.
+    Repeated { cell: usize },
+    /// A facet of more than two cells.
+    Shared { vertices: Vec<u32>, count: usize },
+}
+
+/// Unique facets, facet → cells and cell → facets, by sorting the vertex tuples of all local
+/// facets. Refuses facets with more than two cells and cells that repeat a vertex; orientation
+/// is not looked at.
+fn facet_adjacency<const D: usize, C: ReferenceCell<D>>(
+    cells: &[C::VertexArray<u32>],
+) -> Result<Adjacency<D, C>, AdjacencyError> {
+    let nf = C::NUM_FACETS;
+    if cells.len() > u32::MAX as usize / nf {
+        return Err(AdjacencyError::TooMany);
+    }
+    // (sorted facet vertices, nf · cell + local facet)
+    let mut sides: Vec<([u32; D], u32)> = Vec::with_capacity(nf * cells.len());
+    for (c, cell) in cells.iter().enumerate() {
+        let v = cell.as_ref();
+        if (1..v.len()).any(|i| v[..i].contains(&v[i])) {
+            return Err(AdjacencyError::Repeated { cell: c });
         }
-        for j in 0..3 {
-            let a = t[(j + 1) % 3];
-            let b = t[(j + 2) % 3];
-            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-            sides.push((key, 3 * c as u32 + j as u32));
+        for j in 0..nf {
+            let local = C::facet_vertices(j);
+            let mut key: [u32; D] = std::array::from_fn(|i| cell[local[i]]);
+            key.sort_unstable();
+            sides.push((key, (nf * c + j) as u32));
         }
     }
     sides.sort_unstable();
-    let mut edges = Edges {
+    let mut adjacency: Adjacency<D, C> = Adjacency {
         vertices: Vec::with_capacity(sides.len() / 2 + 1),
         cells: Vec::with_capacity(sides.len() / 2 + 1),
         local: Vec::with_capacity(sides.len() / 2 + 1),
-        cell_edges: vec![[0; 3]; cells.len()],
+        cell_facets: vec![C::facet_array(|_| 0u32); cells.len()],
     };
     let mut i = 0;
     while i < sides.len() {
@@ -1530,27 +1827,25 @@ pub fn edge_connectivity(cells: &[[u32; 3]]) -> Result<Edges, GmshError> {
         while i + n < sides.len() && sides[i + n].0 == key {
             n += 1;
         }
-        let vertices = [(key >> 32) as u32, key as u32];
         if n > 2 {
-            return Err(GmshError::SharedEdge {
-                file: None,
-                nodes: vertices.map(u64::from),
+            return Err(AdjacencyError::Shared {
+                vertices: key.to_vec(),
                 count: n,
             });
         }
-        let e = edges.vertices.len() as u32;
+        let f = adjacency.vertices.len() as u32;
         let mut cs = [NO_CELL; 2];
         let mut ls = [0u8; 2];
         for k in 0..n {
-            let s = sides[i + k].1;
-            cs[k] = s / 3;
-            ls[k] = (s % 3) as u8;
-            edges.cell_edges[(s / 3) as usize][(s % 3) as usize] = e;
+            let s = sides[i + k].1 as usize;
+            cs[k] = (s / nf) as u32;
+            ls[k] = (s % nf) as u8;
+            adjacency.cell_facets[s / nf][s % nf] = f;
         }
-        edges.vertices.push(vertices);
-        edges.cells.push(cs);
-        edges.local.push(ls);
+        adjacency.vertices.push(key);
+        adjacency.cells.push(cs);
+        adjacency.local.push(ls);
         i += n;
     }
-    Ok(edges)
+    Ok(adjacency)
 }
