@@ -437,3 +437,79 @@ pub fn grid(nx: usize, ny: usize, w: f64, h: f64, periodic: bool) -> Model {
     }
     model
 }
+
+/// Physical tag of [`cube`]'s volume "fluid" (its faces are 1–6, named as `mesh::BOX_SIDES`).
+pub const CUBE_FLUID: i32 = 7;
+
+/// The file of `mesh::cuboid`'s `n × n × n` unit cube (six tetrahedra per small cube):
+/// entities surfaces 1–6 (the sides in the order of `mesh::BOX_SIDES`, x = 0, x = 1, y = 0,
+/// y = 1, z = 0, z = 1, each its own physical group, named after the side) and volume 1
+/// (physical group [`CUBE_FLUID`], "fluid"). All nodes are in one block of the volume, in the
+/// mesh's vertex order (node tag = vertex index + 1); the boundary triangles come first, in
+/// one block per side, then the tetrahedra in one block, element tags counting from 1.
+pub fn cube(n: usize) -> Model {
+    use pmflow::mesh::{cuboid, BOX_SIDES};
+    let mesh = cuboid([[0.0; 3], [1.0; 3]], [n; 3], [false; 3]).expect("a unit cube");
+    let mut model = Model {
+        node_blocks: vec![NodeBlock {
+            dim: 3,
+            tag: 1,
+            tags: (1..=mesh.vertices.len() as u64).collect(),
+            coords: mesh.vertices.clone(),
+        }],
+        ..Model::default()
+    };
+    let mut next = 1u64;
+    let mut take = |count: usize| {
+        let t: Vec<u64> = (next..next + count as u64).collect();
+        next += count as u64;
+        t
+    };
+    for (side, name) in BOX_SIDES.iter().enumerate() {
+        let tag = side as i32 + 1;
+        let nodes: Vec<u64> = mesh
+            .facets
+            .iter()
+            .filter(|f| {
+                f.tag
+                    .is_some_and(|t| mesh.facet_tags[t as usize].name == *name)
+            })
+            .flat_map(|f| f.vertices.map(|v| v as u64 + 1))
+            .collect();
+        model.element_blocks.push(ElementBlock {
+            dim: 2,
+            tag,
+            etype: 2,
+            tags: take(nodes.len() / 3),
+            nodes,
+        });
+        model.entities.push(Entity {
+            dim: 2,
+            tag,
+            physical: vec![tag],
+            bounding: vec![],
+        });
+        model.physical_names.push((2, tag, name.to_string()));
+    }
+    model.element_blocks.push(ElementBlock {
+        dim: 3,
+        tag: 1,
+        etype: 4,
+        tags: take(mesh.num_cells()),
+        nodes: mesh
+            .cells
+            .iter()
+            .flat_map(|c| c.map(|v| v as u64 + 1))
+            .collect(),
+    });
+    model.entities.push(Entity {
+        dim: 3,
+        tag: 1,
+        physical: vec![CUBE_FLUID],
+        bounding: (1..=6).collect(),
+    });
+    model
+        .physical_names
+        .push((3, CUBE_FLUID, "fluid".to_string()));
+    model
+}
