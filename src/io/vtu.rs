@@ -1,4 +1,4 @@
-//! XML `UnstructuredGrid` (`.vtu`) output of 2D data, with appended binary arrays.
+//! XML `UnstructuredGrid` (`.vtu`) output of 2D and 3D data, with appended binary arrays.
 //!
 //! Layout written (ParaView / VTK ≥ 5 / pyvista read it):
 //! `<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">`,
@@ -7,9 +7,16 @@
 //! followed by the little-endian values. Each `offset` attribute is where that array's header
 //! starts within the appended block.
 //!
-//! Types: points and data arrays are `Float64` (points get z = 0), connectivity and offsets
-//! `Int64`, cell types `UInt8` (5 = triangle, 1 = vertex). Data arrays with 2 components are
-//! padded to 3 (z = 0) on write, so VTK sees proper vectors; the caller passes 2D vectors as is.
+//! Types: points and data arrays are `Float64` (2D points get z = 0), connectivity and offsets
+//! `Int64`, cell types `UInt8` (5 = triangle, 10 = tetrahedron, 1 = vertex). Data arrays with 2
+//! components are padded to 3 (z = 0) on write, so VTK sees proper vectors; the caller passes
+//! 2D vectors as is.
+//!
+//! The dimension is the const parameter of [`VtuPiece<D>`] (`D = 2` by default, or 3): the
+//! points are `[f64; D]`, so a tetrahedral mesh is written from its vertices and cells as they
+//! are (`points: &mesh.vertices`, `cells: CellBlock::Tetrahedra(&mesh.cells)`), and 3D
+//! particles from their positions. A 2D piece writes the same bytes as before the 3D pieces
+//! came.
 //! Float32 for particle vectors was not worth it: the file is ~15% smaller and the write time
 //! is dominated by the fsync either way.
 //!
@@ -40,16 +47,19 @@ use super::{atomic_write_with, xml_escape_into, IoError};
 
 /// VTK cell type code of a triangle.
 const VTK_TRIANGLE: u8 = 5;
+/// VTK cell type code of a tetrahedron.
+const VTK_TETRA: u8 = 10;
 /// VTK cell type code of a single vertex.
 const VTK_VERTEX: u8 = 1;
 /// Write buffer size: large enough to keep syscalls rare for ~100 MB particle files.
 const BUFFER_BYTES: usize = 1 << 20;
 
-/// One unstructured-grid piece of 2D data: points, cells and named arrays on both.
+/// One unstructured-grid piece of data in dimension `D` (2 or 3): points, cells and named
+/// arrays on both.
 #[derive(Clone, Debug)]
-pub struct VtuPiece<'a> {
-    /// Point coordinates (x, y); written with z = 0.
-    pub points: &'a [[f64; 2]],
+pub struct VtuPiece<'a, const D: usize = 2> {
+    /// Point coordinates (x, y), written with z = 0, or (x, y, z).
+    pub points: &'a [[f64; D]],
     /// The cells over those points.
     pub cells: CellBlock<'a>,
     /// Arrays with one tuple per point.
@@ -63,6 +73,9 @@ pub struct VtuPiece<'a> {
 pub enum CellBlock<'a> {
     /// Triangles as three point indices each (any orientation).
     Triangles(&'a [[u32; 3]]),
+    /// Tetrahedra as four point indices each (VTK_TETRA; positively oriented ones, as in a
+    /// `Mesh<3, Tetrahedron>`, show with outward faces).
+    Tetrahedra(&'a [[u32; 4]]),
     /// One VTK_VERTEX per point, in point order (particles). Costs no input memory.
     Vertices,
 }
@@ -108,10 +121,11 @@ impl<'a> DataArray<'a> {
     }
 }
 
-impl CellBlock<'_> {
+impl<'a> CellBlock<'a> {
     fn num_cells(&self, num_points: usize) -> usize {
         match self {
             CellBlock::Triangles(t) => t.len(),
+            CellBlock::Tetrahedra(t) => t.len(),
             CellBlock::Vertices => num_points,
         }
     }
@@ -119,6 +133,7 @@ impl CellBlock<'_> {
     fn points_per_cell(&self) -> usize {
         match self {
             CellBlock::Triangles(_) => 3,
+            CellBlock::Tetrahedra(_) => 4,
             CellBlock::Vertices => 1,
         }
     }
@@ -126,7 +141,17 @@ impl CellBlock<'_> {
     fn type_code(&self) -> u8 {
         match self {
             CellBlock::Triangles(_) => VTK_TRIANGLE,
+            CellBlock::Tetrahedra(_) => VTK_TETRA,
             CellBlock::Vertices => VTK_VERTEX,
+        }
+    }
+
+    /// The point indices of the cells, cell after cell (`None`: one vertex per point).
+    fn connectivity(&self) -> Option<&'a [u32]> {
+        match *self {
+            CellBlock::Triangles(t) => Some(t.as_flattened()),
+            CellBlock::Tetrahedra(t) => Some(t.as_flattened()),
+            CellBlock::Vertices => None,
         }
     }
 }
@@ -145,9 +170,9 @@ pub enum VtuEncoding {
 ///
 /// # Errors
 /// [`IoError::Length`] / [`IoError::Components`] for a data array whose shape does not match
-/// the piece, [`IoError::PointIndex`] for a triangle with an out-of-range point, and
+/// the piece, [`IoError::PointIndex`] for a cell with an out-of-range point, and
 /// [`IoError::Write`] when the file cannot be written. Nothing is written on a shape error.
-pub fn write_vtu(path: &Path, piece: &VtuPiece) -> Result<(), IoError> {
+pub fn write_vtu<const D: usize>(path: &Path, piece: &VtuPiece<D>) -> Result<(), IoError> {
     write_vtu_with(path, piece, VtuEncoding::RawAppended)
 }
 
@@ -155,7 +180,12 @@ pub fn write_vtu(path: &Path, piece: &VtuPiece) -> Result<(), IoError> {
 ///
 /// # Errors
 /// As [`write_vtu`].
-pub fn write_vtu_with(path: &Path, piece: &VtuPiece, encoding: VtuEncoding) -> Result<(), IoError> {
+pub fn write_vtu_with<const D: usize>(
+    path: &Path,
+    piece: &VtuPiece<D>,
+    encoding: VtuEncoding,
+) -> Result<(), IoError> {
+    const { assert!(D == 2 || D == 3, "VTU pieces are 2D or 3D") };
     let blocks = plan_blocks(path, piece)?;
     let header = xml_header(piece, &blocks, encoding);
     atomic_write_with(path, |file| write_body(file, &header, &blocks, encoding))
@@ -170,10 +200,10 @@ enum Payload<'a> {
         components: usize,
         written: usize,
     },
-    /// 2D points padded to (x, y, 0).
-    Points(&'a [[f64; 2]]),
-    /// Triangle connectivity as Int64.
-    Triangles(&'a [[u32; 3]]),
+    /// Point coordinates, `dim` per point, padded with zeros to (x, y, z).
+    Points { coords: &'a [f64], dim: usize },
+    /// Cell connectivity (point indices) as Int64.
+    Connectivity(&'a [u32]),
     /// 0, 1, ..., n-1 as Int64 (vertex connectivity).
     Iota(usize),
     /// End offsets k·stride, k = 1..=n, as Int64.
@@ -190,8 +220,8 @@ impl Payload<'_> {
                 components,
                 written,
             } => values.len() / components * written * 8,
-            Payload::Points(p) => p.len() * 3 * 8,
-            Payload::Triangles(t) => t.len() * 3 * 8,
+            Payload::Points { coords, dim } => coords.len() / dim * 3 * 8,
+            Payload::Connectivity(c) => c.len() * 8,
             Payload::Iota(n) => n * 8,
             Payload::EndOffsets { cells, .. } => cells * 8,
             Payload::Types { cells, .. } => cells,
@@ -214,18 +244,19 @@ impl Payload<'_> {
                     }
                 }
             }
-            Payload::Points(points) => {
-                for p in points {
-                    sink.put(&p[0].to_le_bytes())?;
-                    sink.put(&p[1].to_le_bytes())?;
-                    sink.put(&0f64.to_le_bytes())?;
+            Payload::Points { coords, dim } => {
+                for p in coords.chunks_exact(dim) {
+                    for &x in p {
+                        sink.put(&x.to_le_bytes())?;
+                    }
+                    for _ in dim..3 {
+                        sink.put(&0f64.to_le_bytes())?;
+                    }
                 }
             }
-            Payload::Triangles(triangles) => {
-                for t in triangles {
-                    for &v in t {
-                        sink.put(&i64::from(v).to_le_bytes())?;
-                    }
+            Payload::Connectivity(connectivity) => {
+                for &v in connectivity {
+                    sink.put(&i64::from(v).to_le_bytes())?;
                 }
             }
             Payload::Iota(n) => {
@@ -271,19 +302,21 @@ enum Section {
 }
 
 /// Checks the shapes and lists the arrays in file order.
-fn plan_blocks<'a>(path: &Path, piece: &VtuPiece<'a>) -> Result<Vec<Block<'a>>, IoError> {
+fn plan_blocks<'a, const D: usize>(
+    path: &Path,
+    piece: &VtuPiece<'a, D>,
+) -> Result<Vec<Block<'a>>, IoError> {
     let num_points = piece.points.len();
     let num_cells = piece.cells.num_cells(num_points);
-    if let CellBlock::Triangles(triangles) = piece.cells {
-        for (cell, t) in triangles.iter().enumerate() {
-            if let Some(&index) = t.iter().find(|&&v| v as usize >= num_points) {
-                return Err(IoError::PointIndex {
-                    path: path.to_path_buf(),
-                    cell,
-                    index,
-                    points: num_points,
-                });
-            }
+    let stride = piece.cells.points_per_cell();
+    if let Some(connectivity) = piece.cells.connectivity() {
+        if let Some(k) = connectivity.iter().position(|&v| v as usize >= num_points) {
+            return Err(IoError::PointIndex {
+                path: path.to_path_buf(),
+                cell: k / stride,
+                index: connectivity[k],
+                points: num_points,
+            });
         }
     }
     let mut blocks = Vec::new();
@@ -325,13 +358,15 @@ fn plan_blocks<'a>(path: &Path, piece: &VtuPiece<'a>) -> Result<Vec<Block<'a>>, 
         name: "Points",
         vtk_type: "Float64",
         components: 3,
-        payload: Payload::Points(piece.points),
+        payload: Payload::Points {
+            coords: piece.points.as_flattened(),
+            dim: D,
+        },
     });
-    let connectivity = match piece.cells {
-        CellBlock::Triangles(t) => Payload::Triangles(t),
-        CellBlock::Vertices => Payload::Iota(num_points),
+    let connectivity = match piece.cells.connectivity() {
+        Some(c) => Payload::Connectivity(c),
+        None => Payload::Iota(num_points),
     };
-    let stride = piece.cells.points_per_cell();
     let code = piece.cells.type_code();
     for (name, vtk_type, payload) in [
         ("connectivity", "Int64", connectivity),
@@ -373,7 +408,11 @@ fn encoded_len(payload_bytes: usize, encoding: VtuEncoding) -> usize {
 }
 
 /// The XML part up to and including the `_` that starts the appended data.
-fn xml_header(piece: &VtuPiece, blocks: &[Block], encoding: VtuEncoding) -> String {
+fn xml_header<const D: usize>(
+    piece: &VtuPiece<D>,
+    blocks: &[Block],
+    encoding: VtuEncoding,
+) -> String {
     use std::fmt::Write as _;
     let num_points = piece.points.len();
     let num_cells = piece.cells.num_cells(num_points);
@@ -717,6 +756,98 @@ mod tests {
             f64s(&piece.data.cell[0]),
             ("cell & id".to_string(), s.cell_id.clone())
         );
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn tetrahedra_of_a_cuboid_round_trip_through_vtkio() {
+        let dir = temp_dir("vtu-tet");
+        let mesh = crate::mesh::cuboid([[0.0; 3], [2.0, 1.0, 0.5]], [2, 1, 1], [false; 3]).unwrap();
+        let (np, nc) = (mesh.vertices.len(), mesh.num_cells());
+        // a point scalar, a point vector and a cell scalar (the volume of each cell)
+        let height: Vec<f64> = mesh.vertices.iter().map(|x| x[2] - 0.25).collect();
+        let position: Vec<f64> = mesh.vertices.as_flattened().to_vec();
+        let volume: Vec<f64> = (0..nc).map(|c| mesh.cell_geometry(c).measure()).collect();
+        let piece = VtuPiece {
+            points: &mesh.vertices,
+            cells: CellBlock::Tetrahedra(&mesh.cells),
+            point_data: vec![
+                DataArray::scalars("height", &height),
+                DataArray::vectors("position", 3, &position),
+            ],
+            cell_data: vec![DataArray::scalars("volume", &volume)],
+        };
+        let path = dir.join("cuboid.vtu");
+        write_vtu_with(&path, &piece, VtuEncoding::Base64Appended).unwrap();
+        let back = read_back(&path);
+        assert_eq!(back.points.cast_into::<f64>().unwrap(), position);
+        let VertexNumbers::XML {
+            connectivity,
+            offsets,
+        } = &back.cells.cell_verts
+        else {
+            panic!("unexpected cell layout {:?}", back.cells.cell_verts);
+        };
+        let expected: Vec<u64> = mesh
+            .cells
+            .as_flattened()
+            .iter()
+            .map(|&v| v.into())
+            .collect();
+        assert_eq!(connectivity, &expected);
+        assert_eq!(offsets, &(1..=nc as u64).map(|k| 4 * k).collect::<Vec<_>>());
+        assert_eq!(back.cells.types, vec![CellType::Tetra; nc]);
+        assert_eq!(
+            f64s(&back.data.point[0]),
+            ("height".to_string(), height.clone())
+        );
+        assert_eq!(f64s(&back.data.point[1]).1.len(), 3 * np);
+        let (name, vols) = f64s(&back.data.cell[0]);
+        assert_eq!(name, "volume");
+        assert_eq!(vols, volume);
+        assert!((vols.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        // the raw encoding holds the same arrays, the cell types as VTK_TETRA
+        let raw = dir.join("raw.vtu");
+        write_vtu(&raw, &piece).unwrap();
+        let from_raw = appended_arrays(&fs::read(&raw).unwrap(), VtuEncoding::RawAppended);
+        let from_b64 = appended_arrays(&fs::read(&path).unwrap(), VtuEncoding::Base64Appended);
+        assert_eq!(from_raw, from_b64);
+        assert_eq!(from_raw.last().unwrap(), &vec![VTK_TETRA; nc]);
+        // an out-of-range point names the tetrahedron
+        let bad = [[0u32, 1, 2, 3], [0, 1, 2, np as u32]];
+        let piece = VtuPiece {
+            points: &mesh.vertices,
+            cells: CellBlock::Tetrahedra(&bad),
+            point_data: vec![],
+            cell_data: vec![],
+        };
+        assert!(matches!(
+            write_vtu(&dir.join("bad.vtu"), &piece),
+            Err(IoError::PointIndex { cell: 1, .. })
+        ));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn particles_in_3d_keep_their_z() {
+        let dir = temp_dir("vtu-3d-particles");
+        let points: Vec<[f64; 3]> = (0..50).map(|i| [i as f64, 0.5, -1e-3 * i as f64]).collect();
+        let mass: Vec<f64> = (0..50).map(|i| i as f64 * 0.25).collect();
+        let piece = VtuPiece {
+            points: &points,
+            cells: CellBlock::Vertices,
+            point_data: vec![DataArray::scalars("mass", &mass)],
+            cell_data: vec![],
+        };
+        let path = dir.join("particles.vtu");
+        write_vtu_with(&path, &piece, VtuEncoding::Base64Appended).unwrap();
+        let back = read_back(&path);
+        assert_eq!(
+            back.points.cast_into::<f64>().unwrap(),
+            points.as_flattened()
+        );
+        assert_eq!(back.cells.types, vec![CellType::Vertex; 50]);
+        assert_eq!(f64s(&back.data.point[0]).1, mass);
         fs::remove_dir_all(&dir).unwrap();
     }
 
