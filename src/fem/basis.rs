@@ -43,11 +43,16 @@ pub trait CellBasis<const D: usize>: Send + Sync {
 /// type sizes its stack buffers with ([`CellBasis::Values`], [`CellBasis::Vectors`]).
 pub trait LagrangeCell<const D: usize>: ReferenceCell<D> {
     /// The Lagrange basis on this cell.
-    type Basis: CellBasis<D, Cell = Self>;
+    type Basis: CellBasis<D, Cell = Self> + Clone + std::fmt::Debug;
+    /// `P_k` on this cell.
+    fn lagrange(k: usize) -> Self::Basis;
 }
 
 impl LagrangeCell<2> for Triangle {
     type Basis = LagrangeTriangle;
+    fn lagrange(k: usize) -> LagrangeTriangle {
+        LagrangeTriangle::new(k)
+    }
 }
 
 /// A fixed-size, zero-initialised stack buffer: the local arrays of the cell kernels, sized by

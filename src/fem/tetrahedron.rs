@@ -151,6 +151,9 @@ impl CellBasis<3> for LagrangeTetrahedron {
 
 impl super::LagrangeCell<3> for Tetrahedron {
     type Basis = LagrangeTetrahedron;
+    fn lagrange(k: usize) -> LagrangeTetrahedron {
+        LagrangeTetrahedron::new(k)
+    }
 }
 
 #[cfg(test)]

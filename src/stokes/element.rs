@@ -22,7 +22,8 @@
 use super::spaces::StokesSpaces;
 use super::BodyForce;
 use crate::fem::{
-    Buffer, CellBasis, CellTables, FacetTables, LagrangeCell, LagrangeInterval, LagrangeTriangle,
+    Buffer, CellBasis, CellTables, FacetTables, LagrangeCell, LagrangeInterval,
+    LagrangeTetrahedron, LagrangeTriangle,
 };
 use crate::mesh::{CellGeometry, FacetGeometry, ReferenceCell, Triangle};
 
@@ -127,6 +128,43 @@ impl ElementTables {
     }
 }
 
+impl ElementTables<3> {
+    /// Tables for velocity degree `k` on tetrahedra (facet rule on the triangle facets, facet
+    /// basis `P_k` on the triangle).
+    pub fn new_tetrahedron(
+        k: usize,
+        coefficients: CoefficientDegrees,
+        force_quadrature_degree: usize,
+    ) -> Self {
+        let quadrature = QuadratureDegrees::new(k, coefficients, force_quadrature_degree);
+        let tet = LagrangeTetrahedron::new;
+        let pk = tet(k);
+        let viscosity_basis = tet(coefficients.viscosity);
+        ElementTables {
+            degree: k,
+            coefficients,
+            quadrature,
+            velocity: CellTables::new(&pk, quadrature.cell),
+            pressure: CellTables::new(&tet(k - 1), quadrature.cell),
+            density: CellTables::new(&tet(coefficients.density), quadrature.cell),
+            viscosity: CellTables::new(&viscosity_basis, quadrature.cell),
+            previous_velocity: coefficients
+                .previous_velocity
+                .map(|d| CellTables::new(&tet(d), quadrature.cell)),
+            facet: FacetTables::<3>::new_tetrahedron(
+                &pk,
+                &LagrangeTriangle::new(k),
+                quadrature.facet,
+            ),
+            facet_viscosity: FacetTables::<3>::new_tetrahedron(
+                &viscosity_basis,
+                &LagrangeTriangle::new(0),
+                quadrature.facet,
+            ),
+        }
+    }
+}
+
 /// Everything the kernel needs to know about one cell of type `C` in dimension `D`.
 #[derive(Clone, Copy, Debug)]
 pub struct CellData<'a, const D: usize = 2, C: ReferenceCell<D> = Triangle> {
@@ -190,7 +228,7 @@ pub struct StokesBlocks {
 
 impl StokesBlocks {
     /// Zeroed blocks sized for `spaces`.
-    pub fn new(spaces: &StokesSpaces) -> Self {
+    pub fn new<const D: usize, C: LagrangeCell<D>>(spaces: &StokesSpaces<D, C>) -> Self {
         Self::zeros(
             spaces.cell_velocity_dim(),
             spaces.cell_pressure_dim(),
@@ -721,5 +759,182 @@ mod tests {
         let area = mesh.cell_geometry(c).area();
         assert!((total[0] - 2.0 * area / dt).abs() < 1e-13, "{}", total[0]);
         assert!(total[1].abs() < 1e-13);
+    }
+
+    mod tetrahedra {
+        //! The same kernels on tetrahedra: symmetry, definiteness and consistency with a
+        //! polynomial solution of the space.
+        use super::super::*;
+        use crate::fem::TraceKind;
+        use crate::linalg::cholesky_in_place;
+        use crate::mesh::{cuboid, Mesh, Tetrahedron};
+
+        type TetMesh = Mesh<3, Tetrahedron>;
+
+        fn setup(k: usize, kind: TraceKind) -> (TetMesh, StokesSpaces<3, Tetrahedron>) {
+            let mesh = cuboid([[0.0, 0.0, 0.0], [1.0, 0.7, 0.9]], [2, 2, 2], [false; 3]).unwrap();
+            let spaces = StokesSpaces::new(&mesh, k, kind).unwrap();
+            (mesh, spaces)
+        }
+
+        fn cell_data<'a>(
+            mesh: &'a TetMesh,
+            spaces: &'a StokesSpaces<3, Tetrahedron>,
+            c: usize,
+            rho: &'a [f64],
+            mu: &'a [f64],
+            us: Option<&'a [f64]>,
+        ) -> CellData<'a, 3, Tetrahedron> {
+            CellData {
+                geometry: mesh.cell_geometry(c),
+                facets: mesh.facet_geometry(c),
+                velocity_nodes: spaces.facet_velocity.cell_facet_nodes(c),
+                pressure_nodes: spaces.facet_pressure.cell_facet_nodes(c),
+                free_slip: [false, true, false, false],
+                density: rho,
+                viscosity: mu,
+                previous_velocity: us,
+            }
+        }
+
+        fn params(dt: Option<f64>, k: usize) -> KernelParameters<'static, 3> {
+            KernelParameters {
+                alpha: 6.0 * (k * k) as f64,
+                free_slip_penalty: 1e3,
+                dt,
+                gravity: [0.0, 0.0, -1.0],
+                force: None,
+            }
+        }
+
+        #[test]
+        fn local_matrix_is_symmetric_and_a_uu_is_spd_on_tetrahedra() {
+            for k in 1..=3 {
+                for kind in [TraceKind::Continuous, TraceKind::Discontinuous] {
+                    for dt in [None, Some(0.1)] {
+                        let (mesh, spaces) = setup(k, kind);
+                        let coeffs = CoefficientDegrees {
+                            density: 1,
+                            viscosity: 1,
+                            previous_velocity: dt.map(|_| 0),
+                            force: false,
+                        };
+                        let tables = ElementTables::new_tetrahedron(k, coeffs, 2 * k + 2);
+                        let (rho, mu, us) = ([1.0, 2.0, 3.0, 1.5], [1.0, 0.5, 2.0, 0.8], [0.0; 3]);
+                        let mut b = StokesBlocks::new(&spaces);
+                        let cd = cell_data(&mesh, &spaces, 5, &rho, &mu, dt.map(|_| &us[..]));
+                        cell_blocks(&tables, &cd, &params(dt, k), &mut b);
+                        let (nu, nf) = (b.nu, b.nf);
+                        assert_eq!(nu, 3 * (k + 1) * (k + 2) * (k + 3) / 6);
+                        let scale = b.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                        for i in 0..nu {
+                            for j in 0..nu {
+                                assert!((b.a[i * nu + j] - b.a[j * nu + i]).abs() < 1e-13 * scale);
+                            }
+                        }
+                        let scale_f = b.bf.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+                        for i in 0..nf {
+                            for j in 0..nf {
+                                let e = (b.bf[i * nf + j] - b.bf[j * nf + i]).abs();
+                                assert!(e < 1e-13 * scale_f, "k {k} B_S ({i},{j})");
+                            }
+                        }
+                        let mut l = b.a.clone();
+                        assert!(
+                            cholesky_in_place(&mut l, nu, 1e-12).is_ok(),
+                            "A_uu SPD, k {k}"
+                        );
+                    }
+                }
+            }
+        }
+
+        /// Facet unknowns of cell `c` from functions of x at the facet nodes (canonical order).
+        fn facet_vector(
+            mesh: &TetMesh,
+            spaces: &StokesSpaces<3, Tetrahedron>,
+            c: usize,
+            u_bar: impl Fn([f64; 3]) -> [f64; 3],
+            p_bar: impl Fn([f64; 3]) -> f64,
+        ) -> Vec<f64> {
+            let k = spaces.degree;
+            let nodes = LagrangeTriangle::new(k).nodes;
+            let nub = spaces.cell_facet_velocity_dim();
+            let mut x = vec![0.0; spaces.condensed_local_dim()];
+            for j in 0..4 {
+                let f = mesh.cell_facets[c][j] as usize;
+                let v = mesh.facets[f].vertices.map(|i| mesh.vertices[i as usize]);
+                for (r, xi) in nodes.iter().enumerate() {
+                    let p: [f64; 3] = std::array::from_fn(|d| {
+                        v[0][d] + xi[0] * (v[1][d] - v[0][d]) + xi[1] * (v[2][d] - v[0][d])
+                    });
+                    let av = spaces.facet_velocity.facet_node(c, j, r);
+                    let u = u_bar(p);
+                    x[3 * av..3 * av + 3].copy_from_slice(&u);
+                    x[nub + spaces.facet_pressure.facet_node(c, j, r)] = p_bar(p);
+                }
+            }
+            x
+        }
+
+        /// Exact polynomial solution in the space ⇒ the local momentum rows hold exactly.
+        #[test]
+        fn local_momentum_consistent_for_polynomial_solution_on_tetrahedra() {
+            for k in 1..=3 {
+                for kind in [TraceKind::Continuous, TraceKind::Discontinuous] {
+                    let (mesh, spaces) = setup(k, kind);
+                    let coeffs = CoefficientDegrees {
+                        density: 0,
+                        viscosity: 0,
+                        previous_velocity: None,
+                        force: true,
+                    };
+                    let tables = ElementTables::new_tetrahedron(k, coeffs, 2 * k + 2);
+                    let (mu, rho) = ([0.7], [1.0]);
+                    // u linear and divergence-free, p = 0.5 + (k ≥ 2: x − 2y + z); f = ∇p − ρ g
+                    let u = |x: [f64; 3]| {
+                        [
+                            x[0] + 2.0 * x[1] - x[2],
+                            3.0 * x[0] - x[1] + x[2],
+                            x[0] - x[1],
+                        ]
+                    };
+                    let lin = if k >= 2 { 1.0 } else { 0.0 };
+                    let p = move |x: [f64; 3]| 0.5 + lin * (x[0] - 2.0 * x[1] + x[2]);
+                    let force = move |_x: [f64; 3]| [lin, -2.0 * lin, lin + 1.0];
+                    let mut pr = params(None, k);
+                    pr.force = Some(&force);
+                    for c in [0, 7, 21] {
+                        let cd = cell_data(&mesh, &spaces, c, &rho, &mu, None);
+                        let mut b = StokesBlocks::new(&spaces);
+                        cell_blocks(&tables, &cd, &pr, &mut b);
+                        let g = mesh.cell_geometry(c);
+                        let xu: Vec<f64> = spaces
+                            .velocity_basis
+                            .nodes
+                            .iter()
+                            .flat_map(|xi| u(g.to_physical(*xi)))
+                            .collect();
+                        let xp: Vec<f64> = spaces
+                            .pressure_basis
+                            .nodes
+                            .iter()
+                            .map(|xi| p(g.to_physical(*xi)))
+                            .collect();
+                        let xf = facet_vector(&mesh, &spaces, c, u, p);
+                        for row in 0..b.nu {
+                            let mut r = -b.q[row];
+                            r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
+                            r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
+                            r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
+                            assert!(
+                                r.abs() < 1e-12,
+                                "k {k} {kind:?} cell {c} row {row}: residual {r:e}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }

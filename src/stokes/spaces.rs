@@ -1,41 +1,46 @@
 //! The four Stokes spaces of docs/method.md#function-spaces and the numbering of the condensed system.
 //!
-//! * cell velocity `V_h = [DG P_k]²`, local index `2 i + comp` (node `i`, as in [`DgField`]);
+//! In dimension `D` (2: triangles, 3: tetrahedra):
+//! * cell velocity `V_h = [DG P_k]^D`, local index `D i + comp` (node `i`, as in [`DgField`]);
 //! * cell pressure `Q_h = DG P_{k−1}`;
-//! * facet velocity `V̄_h = [CG P_k on the skeleton]²` or `[DGT P_k]²`: the scalar
-//!   [`TraceSpace`] with two interleaved components, global condensed dof `2 d + comp`;
-//! * facet pressure `Q̄_h = DGT P_k`, global condensed dof `2 N_ū + d`.
+//! * facet velocity `V̄_h = [CG P_k on the skeleton]^D` or `[DGT P_k]^D`: the scalar
+//!   [`TraceSpace`] with `D` interleaved components, global condensed dof `D d + comp`;
+//! * facet pressure `Q̄_h = DGT P_k`, global condensed dof `D N_ū + d`.
 //!
 //! The facet unknowns of one cell (the columns of `G_S,K`, method.md#stokes-cell-blocks) are ordered
-//! `[ū (2 a + comp for a in velocity_trace.cell_dofs(c)), p̄ (b in pressure_trace.cell_dofs(c))]`.
+//! `[ū (D a + comp for a in velocity_trace.cell_dofs(c)), p̄ (b in pressure_trace.cell_dofs(c))]`.
 
 use super::StokesError;
-use crate::fem::{dim_pk, DgField, LagrangeTriangle, TraceKind, TraceSpace};
-use crate::mesh::Mesh;
+use crate::fem::{CellBasis, DgField, LagrangeCell, TraceKind, TraceSpace};
+use crate::mesh::{Mesh, Triangle};
 use std::sync::Arc;
 
 /// Spaces and dof maps of the HDG Stokes discretisation (docs/method.md#function-spaces).
 #[derive(Clone, Debug)]
-pub struct StokesSpaces {
+pub struct StokesSpaces<const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// Velocity degree `k`.
     pub degree: usize,
     /// Cell velocity basis `P_k` (per component).
-    pub velocity_basis: LagrangeTriangle,
+    pub velocity_basis: C::Basis,
     /// Cell pressure basis `P_{k−1}`.
-    pub pressure_basis: LagrangeTriangle,
-    /// Scalar facet-velocity trace space (two interleaved components); shared with callers
+    pub pressure_basis: C::Basis,
+    /// Scalar facet-velocity trace space (`D` interleaved components); shared with callers
     /// that evaluate `ū_h·n` as an advective flux.
     pub facet_velocity: Arc<TraceSpace>,
     /// Facet pressure space `DGT P_k`.
     pub facet_pressure: TraceSpace,
 }
 
-impl StokesSpaces {
+impl<const D: usize, C: LagrangeCell<D>> StokesSpaces<D, C> {
     /// The spaces of degree `k` on `mesh` with the given facet-velocity kind.
     ///
     /// # Errors
     /// [`StokesError::UnsupportedDegree`] unless `1 ≤ k ≤ 3`.
-    pub fn new(mesh: &Mesh, k: usize, facet_velocity: TraceKind) -> Result<Self, StokesError> {
+    pub fn new(
+        mesh: &Mesh<D, C>,
+        k: usize,
+        facet_velocity: TraceKind,
+    ) -> Result<Self, StokesError> {
         if !(1..=3).contains(&k) {
             return Err(StokesError::UnsupportedDegree(k));
         }
@@ -45,49 +50,49 @@ impl StokesSpaces {
         };
         Ok(StokesSpaces {
             degree: k,
-            velocity_basis: LagrangeTriangle::new(k),
-            pressure_basis: LagrangeTriangle::new(k - 1),
+            velocity_basis: C::lagrange(k),
+            pressure_basis: C::lagrange(k - 1),
             facet_velocity: Arc::new(trace),
             facet_pressure: TraceSpace::discontinuous(mesh, k),
         })
     }
 
-    /// Local velocity unknowns per cell, `2 dim P_k`.
+    /// Local velocity unknowns per cell, `D dim P_k`.
     #[inline]
     pub fn cell_velocity_dim(&self) -> usize {
-        2 * dim_pk(self.degree)
+        D * self.velocity_basis.dim()
     }
     /// Local pressure unknowns per cell, `dim P_{k−1}`.
     #[inline]
     pub fn cell_pressure_dim(&self) -> usize {
-        dim_pk(self.degree - 1)
+        self.pressure_basis.dim()
     }
     /// Local unknowns `X_K = (u_K, p_K)` per cell.
     #[inline]
     pub fn local_dim(&self) -> usize {
         self.cell_velocity_dim() + self.cell_pressure_dim()
     }
-    /// Facet-velocity unknowns touching one cell, `2 × velocity-trace dofs per cell`.
+    /// Facet-velocity unknowns touching one cell, `D × velocity-trace dofs per cell`.
     #[inline]
     pub fn cell_facet_velocity_dim(&self) -> usize {
-        2 * self.facet_velocity.dofs_per_cell
+        D * self.facet_velocity.dofs_per_cell
     }
     /// Facet unknowns `X̄_K = (ū_K, p̄_K)` touching one cell (the condensed local dimension).
     #[inline]
     pub fn condensed_local_dim(&self) -> usize {
         self.cell_facet_velocity_dim() + self.facet_pressure.dofs_per_cell
     }
-    /// Global facet-velocity unknowns `2 N_ū`.
+    /// Global facet-velocity unknowns `D N_ū`.
     #[inline]
     pub fn num_facet_velocity_dofs(&self) -> usize {
-        2 * self.facet_velocity.num_dofs
+        D * self.facet_velocity.num_dofs
     }
     /// Global facet-pressure unknowns `N_p̄`.
     #[inline]
     pub fn num_facet_pressure_dofs(&self) -> usize {
         self.facet_pressure.num_dofs
     }
-    /// Size of the condensed system, `2 N_ū + N_p̄`.
+    /// Size of the condensed system, `D N_ū + N_p̄`.
     #[inline]
     pub fn num_condensed_dofs(&self) -> usize {
         self.num_facet_velocity_dofs() + self.num_facet_pressure_dofs()
@@ -95,7 +100,7 @@ impl StokesSpaces {
     /// Condensed index of component `comp` of facet-velocity dof `d`.
     #[inline]
     pub fn velocity_dof(&self, d: usize, comp: usize) -> usize {
-        2 * d + comp
+        D * d + comp
     }
     /// Condensed index of facet-pressure dof `d`.
     #[inline]
@@ -105,13 +110,14 @@ impl StokesSpaces {
 
     /// Condensed global dofs of every cell, `num_cells × condensed_local_dim`, in the local
     /// order of the module docs (input of the [`crate::linalg::ScatterPlan`]).
-    pub fn condensed_cell_dofs(&self, mesh: &Mesh) -> Vec<u32> {
+    pub fn condensed_cell_dofs(&self, mesh: &Mesh<D, C>) -> Vec<u32> {
         let nf = self.condensed_local_dim();
         let mut dofs = Vec::with_capacity(mesh.num_cells() * nf);
         for c in 0..mesh.num_cells() {
             for &d in self.facet_velocity.cell_dofs(c) {
-                dofs.push(self.velocity_dof(d as usize, 0) as u32);
-                dofs.push(self.velocity_dof(d as usize, 1) as u32);
+                for comp in 0..D {
+                    dofs.push(self.velocity_dof(d as usize, comp) as u32);
+                }
             }
             for &d in self.facet_pressure.cell_dofs(c) {
                 dofs.push(self.pressure_dof(d as usize) as u32);
@@ -129,11 +135,11 @@ impl StokesSpaces {
         s
     }
 
-    /// Zero cell velocity (`[DG P_k]²`) and cell pressure (`DG P_{k−1}`) fields.
-    pub fn zero_fields(&self, mesh: &Mesh) -> (DgField, DgField) {
+    /// Zero cell velocity (`[DG P_k]^D`) and cell pressure (`DG P_{k−1}`) fields.
+    pub fn zero_fields(&self, mesh: &Mesh<D, C>) -> (DgField, DgField) {
         (
-            DgField::zeros(mesh.num_cells(), self.degree, 2),
-            DgField::zeros(mesh.num_cells(), self.degree - 1, 1),
+            DgField::zeros_for(mesh.num_cells(), &self.velocity_basis, D),
+            DgField::zeros_for(mesh.num_cells(), &self.pressure_basis, 1),
         )
     }
 }
