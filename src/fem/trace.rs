@@ -35,6 +35,9 @@ pub struct TraceSpace {
     pub dofs_per_cell: usize,
     facets_per_cell: usize,
     nodes_per_facet: usize,
+    /// Reference coordinates of the facet nodes on triangle facets (`ξ₀, ξ₁` per node; empty
+    /// on edges).
+    node_parameters: Vec<f64>,
     cell_dofs: Vec<u32>,
     facet_node: Vec<u8>,
     facet_dofs: Vec<u32>,
@@ -48,8 +51,21 @@ type EdgeKey = (u32, u32, [i64; 3]);
 const MIDPOINT_GRID: f64 = (1u64 << 30) as f64;
 
 /// `dim P_k` on a simplex of dimension `d` (`d = 1`: `k + 1`, `d = 2`: `(k+1)(k+2)/2`).
-fn dim_pk_on(d: usize, k: usize) -> usize {
+pub(crate) fn dim_pk_on(d: usize, k: usize) -> usize {
     (1..=d).fold(1, |acc, i| acc * (k + i) / i)
+}
+
+/// The facet nodes' reference coordinates on triangle facets (`D = 3`), else none.
+fn node_parameters(d: usize, k: usize) -> Vec<f64> {
+    if d == 3 {
+        crate::fem::LagrangeTriangle::new(k)
+            .nodes
+            .iter()
+            .flat_map(|xi| [xi[0], xi[1]])
+            .collect()
+    } else {
+        Vec::new()
+    }
 }
 
 /// Whether vertex `a` precedes vertex `b` in the lexicographic order of their coordinates (the
@@ -94,6 +110,7 @@ impl TraceSpace {
             dofs_per_cell: nfc * m,
             facets_per_cell: nfc,
             nodes_per_facet: m,
+            node_parameters: node_parameters(D, k),
             cell_dofs,
             facet_node,
             facet_dofs,
@@ -180,6 +197,7 @@ impl TraceSpace {
             dofs_per_cell: per_cell,
             facets_per_cell: nfc,
             nodes_per_facet: m,
+            node_parameters: node_parameters(D, k),
             cell_dofs,
             facet_node,
             facet_dofs,
@@ -318,6 +336,7 @@ impl TraceSpace {
             dofs_per_cell: per_cell,
             facets_per_cell: nfc,
             nodes_per_facet: m,
+            node_parameters: node_parameters(D, k),
             cell_dofs,
             facet_node,
             facet_dofs,
@@ -350,6 +369,27 @@ impl TraceSpace {
     pub fn cell_facet_nodes(&self, c: usize) -> &[u8] {
         let s = self.facets_per_cell * self.nodes_per_facet;
         &self.facet_node[c * s..(c + 1) * s]
+    }
+    /// Physical position of node `r` (canonical order) of facet `f` of `mesh`: on an edge
+    /// `A + (r/k)(B − A)`, on a triangle `V₀ + ξ₀ (V₁ − V₀) + ξ₁ (V₂ − V₀)` at the node `ξ` of
+    /// `fem::LagrangeTriangle`.
+    pub fn facet_node_position<const D: usize, C: ReferenceCell<D>>(
+        &self,
+        mesh: &Mesh<D, C>,
+        f: usize,
+        r: usize,
+    ) -> [f64; D] {
+        let v = mesh.facets[f].vertices;
+        let p = |i: usize| mesh.vertices[v[i] as usize];
+        if D == 2 {
+            let t = r as f64 / self.degree as f64;
+            let (pa, pb) = (p(0), p(1));
+            std::array::from_fn(|d| pa[d] + t * (pb[d] - pa[d]))
+        } else {
+            let xi = &self.node_parameters[2 * r..2 * r + 2];
+            let (p0, p1, p2) = (p(0), p(1), p(2));
+            std::array::from_fn(|d| p0[d] + xi[0] * (p1[d] - p0[d]) + xi[1] * (p2[d] - p0[d]))
+        }
     }
     /// Global dofs of facet `f` in canonical node order.
     #[inline]

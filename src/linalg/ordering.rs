@@ -45,21 +45,26 @@ pub struct Dissection {
 
 /// Elimination order `order[new] = old` by geometric nested dissection of the plan's graph;
 /// `cell_points[c]` is a point of cell `c` (its centroid).
-pub fn nested_dissection(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Vec<usize> {
+pub fn nested_dissection<const D: usize>(
+    plan: &ScatterPlan,
+    cell_points: &[[f64; D]],
+) -> Vec<usize> {
     dissect(plan, cell_points).order
 }
 
-/// [`nested_dissection`] with the sizes of its top-level split.
-pub fn dissect(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Dissection {
+/// [`nested_dissection`] with the sizes of its top-level split (points of any dimension `D`;
+/// a part is split across its longest extent).
+pub fn dissect<const D: usize>(plan: &ScatterPlan, cell_points: &[[f64; D]]) -> Dissection {
     let n = plan.num_dofs();
     let nd = plan.local_dim();
-    let mut point = vec![[0.0f64; 2]; n];
+    let mut point = vec![[0.0f64; D]; n];
     let mut uses = vec![0u32; n];
     for (c, p) in cell_points.iter().enumerate() {
         for &d in plan.cell_dofs(c) {
             let d = d as usize;
-            point[d][0] += p[0];
-            point[d][1] += p[1];
+            for a in 0..D {
+                point[d][a] += p[a];
+            }
             uses[d] += 1;
         }
     }
@@ -70,13 +75,14 @@ pub fn dissect(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Dissection {
     );
     for (p, &u) in point.iter_mut().zip(&uses) {
         if u > 0 {
-            p[0] /= u as f64;
-            p[1] /= u as f64;
+            for pa in p.iter_mut() {
+                *pa /= u as f64;
+            }
         }
     }
     let (col_ptr, row_idx) = plan.pattern();
     // farthest reach of an edge of the graph along each axis: bounds the band of a cut
-    let mut reach = [0.0f64; 2];
+    let mut reach = [0.0f64; D];
     for d in 0..n {
         for &r in &row_idx[col_ptr[d]..col_ptr[d + 1]] {
             for (a, ra) in reach.iter_mut().enumerate() {
@@ -102,14 +108,20 @@ pub fn dissect(plan: &ScatterPlan, cell_points: &[[f64; 2]]) -> Dissection {
             order.extend_from_slice(&ids);
             continue;
         }
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        let (mut lo, mut hi) = ([f64::INFINITY; D], [f64::NEG_INFINITY; D]);
         for &d in &ids {
-            for a in 0..2 {
+            for a in 0..D {
                 lo[a] = lo[a].min(point[d][a]);
                 hi[a] = hi[a].max(point[d][a]);
             }
         }
-        let axis = if hi[0] - lo[0] >= hi[1] - lo[1] { 0 } else { 1 };
+        // the longest extent (ties: the first axis)
+        let mut axis = 0;
+        for a in 1..D {
+            if hi[a] - lo[a] > hi[axis] - lo[axis] {
+                axis = a;
+            }
+        }
         let eps = 1e-9 * (hi[axis] - lo[axis]).max(f64::MIN_POSITIVE);
         ids.sort_unstable_by(|&a, &b| point[a][axis].total_cmp(&point[b][axis]).then(a.cmp(&b)));
         let tag = next_label;
@@ -416,9 +428,13 @@ mod tests {
         // the same order again (METIS reseeds on every call)
         assert_eq!(metis_dissect(&plan).unwrap().order, dissection.order);
         // and the solver splits at it
-        let solver =
-            SymmetricSolver::analyse_with(&plan, Factorization::Cholesky, Ordering::Metis, &[])
-                .unwrap();
+        let solver = SymmetricSolver::analyse_with(
+            &plan,
+            Factorization::Cholesky,
+            Ordering::Metis,
+            &[] as &[[f64; 2]],
+        )
+        .unwrap();
         assert_eq!(solver.split_sizes(), Some([n1, n2, ns]));
     }
 }

@@ -511,11 +511,11 @@ impl SymmetricSolver {
     /// cell of the plan, e.g. its centroid) locates the dofs for geometric nested dissection
     /// (the other orderings do not read it). Both nested dissections split the matrix at their
     /// top separator.
-    pub fn analyse_with(
+    pub fn analyse_with<const D: usize>(
         plan: &ScatterPlan,
         kind: Factorization,
         ordering: super::Ordering,
-        cell_points: &[[f64; 2]],
+        cell_points: &[[f64; D]],
     ) -> Result<Self, LinalgError> {
         match ordering {
             super::Ordering::Amd => Self::analyse_ordered(plan, kind, None),

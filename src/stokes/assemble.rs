@@ -16,7 +16,7 @@ use super::element::{
 };
 use super::spaces::StokesSpaces;
 use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
-use crate::fem::DgField;
+use crate::fem::{DgField, LagrangeCell};
 use crate::linalg::{GatherPlan, ScatterPlan};
 use crate::mesh::Mesh;
 use rayon::prelude::*;
@@ -37,7 +37,10 @@ pub struct CellBuffers {
 
 impl CellBuffers {
     /// Buffers sized (and written) for every cell of `mesh`.
-    pub fn sized(mesh: &Mesh, spaces: &StokesSpaces) -> Self {
+    pub fn sized<const D: usize, C: LagrangeCell<D>>(
+        mesh: &Mesh<D, C>,
+        spaces: &StokesSpaces<D, C>,
+    ) -> Self {
         let template = StokesBlocks::new(spaces);
         let (nf, nc) = (template.nf, mesh.num_cells());
         let mut b = CellBuffers::default();
@@ -54,15 +57,15 @@ struct Scratch {
 }
 
 /// The per-cell data of the element kernels; `previous` is `u*` (load pass only).
-fn cell_data<'a>(
-    mesh: &'a Mesh,
-    spaces: &'a StokesSpaces,
-    boundary: &BoundaryData,
+fn cell_data<'a, const D: usize, C: LagrangeCell<D>>(
+    mesh: &'a Mesh<D, C>,
+    spaces: &'a StokesSpaces<D, C>,
+    boundary: &BoundaryData<D>,
     coefficients: &StokesCoefficients<'a>,
     previous: Option<&'a DgField>,
     c: usize,
-) -> CellData<'a> {
-    let free_slip = mesh.cell_facets[c].map(|f| boundary.free_slip_facets[f as usize]);
+) -> CellData<'a, D, C> {
+    let free_slip = C::facet_array(|j| boundary.free_slip_facets[mesh.cell_facets[c][j] as usize]);
     CellData {
         geometry: mesh.cell_geometry(c),
         facets: mesh.facet_geometry(c),
@@ -81,11 +84,11 @@ fn cell_data<'a>(
 /// # Errors
 /// [`StokesError::LocalSolve`] with the cell whose local block is singular, or
 /// [`StokesError::NonFinite`] for a non-finite condensed block.
-pub fn condense_matrices(
-    mesh: &Mesh,
-    spaces: &StokesSpaces,
-    tables: &ElementTables,
-    boundary: &BoundaryData,
+pub fn condense_matrices<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    spaces: &StokesSpaces<D, C>,
+    tables: &ElementTables<D>,
+    boundary: &BoundaryData<D>,
     params: &StokesParameters,
     coefficients: &StokesCoefficients,
     buffers: &mut CellBuffers,
@@ -101,7 +104,7 @@ pub fn condense_matrices(
         alpha: params.penalty,
         free_slip_penalty: params.free_slip_penalty,
         dt: coefficients.dt,
-        gravity: [0.0; 2],
+        gravity: [0.0; D],
         force: None,
     };
     let rotations = !boundary.rotated.is_empty();
@@ -143,13 +146,13 @@ fn all_finite(values: &[f64], cell: usize, what: &'static str) -> Result<(), Sto
 ///
 /// # Errors
 /// [`StokesError::NonFinite`] for a non-finite condensed load.
-pub fn condense_loads(
-    mesh: &Mesh,
-    spaces: &StokesSpaces,
-    tables: &ElementTables,
-    boundary: &BoundaryData,
+pub fn condense_loads<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    spaces: &StokesSpaces<D, C>,
+    tables: &ElementTables<D>,
+    boundary: &BoundaryData<D>,
     params: &StokesParameters,
-    inputs: &StokesInputs,
+    inputs: &StokesInputs<D>,
     buffers: &mut CellBuffers,
 ) -> Result<(), StokesError> {
     let template = StokesBlocks::new(spaces);
@@ -193,11 +196,11 @@ pub fn condense_loads(
 /// constrained dofs: the parallel gather `gather` (built by
 /// [`ScatterPlan::gather_plan`] with `boundary`'s constraints), equal to the serial scatter in
 /// cell order to the last bit.
-pub fn scatter_matrix(
+pub fn scatter_matrix<const D: usize>(
     plan: &ScatterPlan,
     gather: &GatherPlan,
     buffers: &CellBuffers,
-    boundary: &BoundaryData,
+    boundary: &BoundaryData<D>,
     values: &mut [f64],
 ) {
     gather.assemble(&buffers.condensed, values);
@@ -206,10 +209,10 @@ pub fn scatter_matrix(
 
 /// Scatters the condensed loads into `rhs` (zeroed here), moving the constrained columns of
 /// the cell matrices to the right side, serially in cell order.
-pub fn scatter_loads(
+pub fn scatter_loads<const D: usize>(
     plan: &ScatterPlan,
     buffers: &CellBuffers,
-    boundary: &BoundaryData,
+    boundary: &BoundaryData<D>,
     rhs: &mut [f64],
 ) {
     let nf = plan.local_dim();
@@ -233,9 +236,9 @@ pub fn scatter_loads(
 
 /// Back substitution `X_K = A_S⁻¹(Q_S − G_S X̄_K)` of every cell (parallel) from the condensed
 /// solution `facet` into the cell velocity and pressure fields.
-pub fn back_substitute_cells(
+pub fn back_substitute_cells<const D: usize, C: LagrangeCell<D>>(
     plan: &ScatterPlan,
-    spaces: &StokesSpaces,
+    spaces: &StokesSpaces<D, C>,
     buffers: &CellBuffers,
     facet: &[f64],
     velocity: &mut DgField,

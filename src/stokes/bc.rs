@@ -27,8 +27,9 @@
 
 use super::spaces::StokesSpaces;
 use super::StokesError;
+use crate::fem::LagrangeCell;
 use crate::linalg::Constraints;
-use crate::mesh::{Mesh, Side};
+use crate::mesh::{Mesh, ReferenceCell, Side};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -62,25 +63,25 @@ pub enum PressureGauge {
     Free,
 }
 
-/// Prescribed velocity `g(x)` on `Velocity` boundaries.
-pub type VelocityFunction = Arc<dyn Fn([f64; 2]) -> [f64; 2] + Send + Sync>;
+/// Prescribed velocity `g(x)` on `Velocity` boundaries (dimension `D`).
+pub type VelocityFunction<const D: usize = 2> = Arc<dyn Fn([f64; D]) -> [f64; D] + Send + Sync>;
 
 /// Boundary conditions by facet-tag name, with an optional default for the other boundary
 /// facets.
 #[derive(Clone)]
-pub struct BoundaryConditions {
+pub struct BoundaryConditions<const D: usize = 2> {
     /// `(tag name, condition)` pairs; a later pair for the same name replaces an earlier one.
     pub by_name: Vec<(String, WallCondition)>,
     /// Condition of boundary facets whose tag has no pair (and of untagged facets); `None`:
     /// such facets are an error.
     pub default: Option<WallCondition>,
     /// Velocity on `Velocity` boundaries.
-    pub velocity: Option<VelocityFunction>,
+    pub velocity: Option<VelocityFunction<D>>,
     /// Pressure gauge.
     pub pressure_gauge: PressureGauge,
 }
 
-impl std::fmt::Debug for BoundaryConditions {
+impl<const D: usize> std::fmt::Debug for BoundaryConditions<D> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("BoundaryConditions")
             .field("by_name", &self.by_name)
@@ -91,7 +92,7 @@ impl std::fmt::Debug for BoundaryConditions {
     }
 }
 
-impl BoundaryConditions {
+impl<const D: usize> BoundaryConditions<D> {
     /// No-slip on every boundary facet (the default), automatic gauge.
     pub fn no_slip() -> Self {
         BoundaryConditions {
@@ -119,7 +120,7 @@ impl BoundaryConditions {
         self.with(side.name(), condition)
     }
     /// Sets the prescribed velocity function.
-    pub fn with_velocity(mut self, g: VelocityFunction) -> Self {
+    pub fn with_velocity(mut self, g: VelocityFunction<D>) -> Self {
         self.velocity = Some(g);
         self
     }
@@ -149,37 +150,38 @@ pub struct RotatedNode {
 /// Boundary data resolved on one mesh and space: constrained condensed dofs, penalty
 /// free-slip facets, rotated free-slip nodes and the pinned pressure dof.
 #[derive(Clone, Debug)]
-pub struct BoundaryData {
+pub struct BoundaryData<const D: usize = 2> {
     /// Constrained condensed dofs (velocity components and the pinned pressure dof).
     pub constraints: Constraints,
     /// Per mesh facet: whether it carries the free-slip penalty.
     pub free_slip_facets: Vec<bool>,
     /// The pinned facet-pressure dof (condensed index), if any.
     pub pinned_pressure: Option<usize>,
-    /// Free-slip nodes on walls that are not axis-aligned.
+    /// Free-slip nodes on walls that are not axis-aligned (2D only).
     pub rotated: Vec<RotatedNode>,
     /// Per cell touching a rotated node: `(local x slot, local y slot, normal)` in the cell's
     /// condensed dof order.
     cell_rotations: HashMap<u32, Vec<(u16, u16, [f64; 2])>>,
     /// `(facet-velocity dof, node position)` of every `Velocity` dof, for re-evaluating `g`.
-    prescribed: Vec<(usize, [f64; 2])>,
+    prescribed: Vec<(usize, [f64; D])>,
 }
 
 /// Largest angle between the free-slip facet normals at one node that is still one wall
 /// (a faceted curve); larger angles make a corner, where `ū = 0`.
 const CORNER_COS: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
-impl BoundaryData {
+impl<const D: usize> BoundaryData<D> {
     /// Resolves `bcs` on `mesh` for `spaces`.
     ///
     /// # Errors
     /// A name that matches no facet tag (or only interior facets), `Periodic` on a tag whose
     /// facets are not all periodic (or another condition on a fully periodic tag), boundary
-    /// facets without a condition, or a `Velocity` boundary without a velocity function.
-    pub fn new(
-        mesh: &Mesh,
-        spaces: &StokesSpaces,
-        bcs: &BoundaryConditions,
+    /// facets without a condition, a `Velocity` boundary without a velocity function, or (3D)
+    /// strong free slip on a wall that is not normal to an axis.
+    pub fn new<C: LagrangeCell<D>>(
+        mesh: &Mesh<D, C>,
+        spaces: &StokesSpaces<D, C>,
+        bcs: &BoundaryConditions<D>,
     ) -> Result<Self, StokesError> {
         let ntags = mesh.facet_tags.len();
         // per tag: boundary facets that are exterior / periodic
@@ -252,11 +254,10 @@ impl BoundaryData {
             });
         }
         let trace = &spaces.facet_velocity;
-        let k = spaces.degree;
         let nd = trace.num_dofs;
         // per scalar trace dof: full condition (value), and the free-slip facet normals
-        let mut full: Vec<Option<(bool, [f64; 2])>> = vec![None; nd];
-        let mut slip: HashMap<usize, SlipNormals> = HashMap::new();
+        let mut full: Vec<Option<(bool, [f64; D])>> = vec![None; nd];
+        let mut slip: HashMap<usize, SlipNormals<D>> = HashMap::new();
         let mut free_slip_facets = vec![false; mesh.facets.len()];
         let mut natural = false;
         for f in 0..mesh.facets.len() {
@@ -265,13 +266,10 @@ impl BoundaryData {
             }
             let cond = condition_of(f).expect("checked above");
             let facet = &mesh.facets[f];
-            let [a, b] = facet.vertices;
-            let (pa, pb) = (mesh.vertices[a as usize], mesh.vertices[b as usize]);
             let (c, j) = (facet.cells[0] as usize, facet.local[0] as usize);
             let fg = mesh.facet_geometry(c)[j];
             for (r, &d) in trace.facet_dofs(f).iter().enumerate() {
-                let t = r as f64 / k as f64;
-                let x = [pa[0] + t * (pb[0] - pa[0]), pa[1] + t * (pb[1] - pa[1])];
+                let x = trace.facet_node_position(mesh, f, r);
                 let d = d as usize;
                 match cond {
                     WallCondition::NoSlip => full[d] = Some((false, x)),
@@ -288,13 +286,13 @@ impl BoundaryData {
         let mut constraints = Constraints::none(spaces.num_condensed_dofs());
         let mut prescribed = Vec::new();
         let mut rotated = Vec::new();
-        let mut slip_dofs: Vec<(&usize, &SlipNormals)> = slip.iter().collect();
+        let mut slip_dofs: Vec<(&usize, &SlipNormals<D>)> = slip.iter().collect();
         slip_dofs.sort_unstable_by_key(|(d, _)| **d);
         for d in 0..nd {
             if let Some((is_velocity, x)) = full[d] {
                 let g = match (is_velocity, &bcs.velocity) {
                     (true, Some(g)) => g(x),
-                    _ => [0.0, 0.0],
+                    _ => [0.0; D],
                 };
                 if is_velocity {
                     prescribed.push((d, x));
@@ -310,17 +308,26 @@ impl BoundaryData {
             }
             match normals.resolve() {
                 SlipFrame::Corner => {
-                    constraints.fix(spaces.velocity_dof(d, 0), 0.0);
-                    constraints.fix(spaces.velocity_dof(d, 1), 0.0);
+                    for comp in 0..D {
+                        constraints.fix(spaces.velocity_dof(d, comp), 0.0);
+                    }
                 }
                 SlipFrame::Axis(axis) => constraints.fix(spaces.velocity_dof(d, axis), 0.0),
-                SlipFrame::Rotated(normal) => {
+                SlipFrame::Rotated(normal) if D == 2 => {
                     constraints.fix(spaces.velocity_dof(d, 0), 0.0);
                     rotated.push(RotatedNode {
                         x_dof: spaces.velocity_dof(d, 0) as u32,
                         y_dof: spaces.velocity_dof(d, 1) as u32,
-                        normal,
+                        normal: [normal[0], normal[1]],
                     });
+                }
+                SlipFrame::Rotated(_) => {
+                    return Err(StokesError::BoundaryMismatch {
+                        boundary: "(a free-slip wall)".into(),
+                        reason: "strong free slip on a wall that is not normal to an axis is \
+                                 implemented in 2D only; use free_slip_penalty"
+                            .into(),
+                    })
                 }
             }
         }
@@ -369,11 +376,16 @@ impl BoundaryData {
     }
 
     /// Re-evaluates the prescribed velocity `g` at the `Velocity` dofs (time-dependent data).
-    pub fn set_velocity(&mut self, spaces: &StokesSpaces, g: &dyn Fn([f64; 2]) -> [f64; 2]) {
+    pub fn set_velocity<C: LagrangeCell<D>>(
+        &mut self,
+        spaces: &StokesSpaces<D, C>,
+        g: &dyn Fn([f64; D]) -> [f64; D],
+    ) {
         for &(d, x) in &self.prescribed {
             let v = g(x);
-            self.constraints.value[spaces.velocity_dof(d, 0)] = v[0];
-            self.constraints.value[spaces.velocity_dof(d, 1)] = v[1];
+            for (comp, value) in v.iter().enumerate() {
+                self.constraints.value[spaces.velocity_dof(d, comp)] = *value;
+            }
         }
     }
 
@@ -423,7 +435,7 @@ impl BoundaryData {
 }
 
 /// The tag names of `mesh`'s boundary facets, for messages.
-fn known_boundaries(mesh: &Mesh) -> String {
+fn known_boundaries<const D: usize, C: ReferenceCell<D>>(mesh: &Mesh<D, C>) -> String {
     let mut names: Vec<&str> = Vec::new();
     for (f, facet) in mesh.facets.iter().enumerate() {
         if let Some(t) = facet.tag {
@@ -445,49 +457,69 @@ fn known_boundaries(mesh: &Mesh) -> String {
 }
 
 /// The free-slip facet normals met at one facet-velocity node.
-#[derive(Default)]
-struct SlipNormals {
-    sum: [f64; 2],
-    first: Option<[f64; 2]>,
+struct SlipNormals<const D: usize> {
+    sum: [f64; D],
+    first: Option<[f64; D]>,
     min_cos: f64,
     count: usize,
 }
 
-enum SlipFrame {
-    /// Fix both components (a corner).
-    Corner,
-    /// Fix this Cartesian component (an axis-aligned wall).
-    Axis(usize),
-    /// Fix the normal component in this wall frame.
-    Rotated([f64; 2]),
+impl<const D: usize> Default for SlipNormals<D> {
+    fn default() -> Self {
+        SlipNormals {
+            sum: [0.0; D],
+            first: None,
+            min_cos: 0.0,
+            count: 0,
+        }
+    }
 }
 
-impl SlipNormals {
-    fn add(&mut self, n: [f64; 2], length: f64) {
+enum SlipFrame<const D: usize> {
+    /// Fix every component (a corner).
+    Corner,
+    /// Fix this Cartesian component (a wall normal to an axis).
+    Axis(usize),
+    /// Fix the normal component in this wall frame.
+    Rotated([f64; D]),
+}
+
+impl<const D: usize> SlipNormals<D> {
+    fn add(&mut self, n: [f64; D], length: f64) {
         if self.count == 0 {
             self.min_cos = 1.0;
         }
         match self.first {
             None => self.first = Some(n),
-            Some(m) => self.min_cos = self.min_cos.min(n[0] * m[0] + n[1] * m[1]),
+            Some(m) => {
+                let mut cos = n[0] * m[0];
+                for a in 1..D {
+                    cos += n[a] * m[a];
+                }
+                self.min_cos = self.min_cos.min(cos)
+            }
         }
-        self.sum = [self.sum[0] + length * n[0], self.sum[1] + length * n[1]];
+        self.sum = std::array::from_fn(|a| self.sum[a] + length * n[a]);
         self.count += 1;
     }
 
-    fn resolve(&self) -> SlipFrame {
+    fn resolve(&self) -> SlipFrame<D> {
         if self.min_cos < CORNER_COS {
             return SlipFrame::Corner;
         }
-        let len = self.sum[0].hypot(self.sum[1]);
-        let n = [self.sum[0] / len, self.sum[1] / len];
-        if n[1].abs() <= 1e-12 {
-            SlipFrame::Axis(0)
-        } else if n[0].abs() <= 1e-12 {
-            SlipFrame::Axis(1)
+        let len = if D == 2 {
+            self.sum[0].hypot(self.sum[1])
         } else {
-            SlipFrame::Rotated(n)
+            self.sum.iter().map(|v| v * v).sum::<f64>().sqrt()
+        };
+        let n: [f64; D] = std::array::from_fn(|a| self.sum[a] / len);
+        // a wall normal to axis a: every other component vanishes
+        for a in 0..D {
+            if (0..D).all(|b| b == a || n[b].abs() <= 1e-12) {
+                return SlipFrame::Axis(a);
+            }
         }
+        SlipFrame::Rotated(n)
     }
 }
 

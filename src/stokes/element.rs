@@ -165,6 +165,29 @@ impl ElementTables<3> {
     }
 }
 
+/// A reference cell the Stokes solver runs on: its Lagrange basis and how to tabulate the
+/// element ([`ElementTables::new`] on triangles, [`ElementTables::new_tetrahedron`]).
+pub trait StokesCell<const D: usize>: LagrangeCell<D> {
+    /// The element tables for velocity degree `k` and the given coefficient degrees.
+    fn element_tables(
+        k: usize,
+        coefficients: CoefficientDegrees,
+        force_quadrature_degree: usize,
+    ) -> ElementTables<D>;
+}
+
+impl StokesCell<2> for Triangle {
+    fn element_tables(k: usize, c: CoefficientDegrees, force: usize) -> ElementTables<2> {
+        ElementTables::new(k, c, force)
+    }
+}
+
+impl StokesCell<3> for crate::mesh::Tetrahedron {
+    fn element_tables(k: usize, c: CoefficientDegrees, force: usize) -> ElementTables<3> {
+        ElementTables::new_tetrahedron(k, c, force)
+    }
+}
+
 /// Everything the kernel needs to know about one cell of type `C` in dimension `D`.
 #[derive(Clone, Copy, Debug)]
 pub struct CellData<'a, const D: usize = 2, C: ReferenceCell<D> = Triangle> {

@@ -121,8 +121,8 @@ impl StokesParameters {
 pub struct BackwardEuler<'a> {
     /// Time step `Δt > 0`.
     pub dt: f64,
-    /// `u*`: the velocity the mass term `ρ(u − u*)/Δt` relaxes from (DG, 2 components, any
-    /// degree ≤ 3).
+    /// `u*`: the velocity the mass term `ρ(u − u*)/Δt` relaxes from (DG, one component per
+    /// dimension, any degree ≤ 3).
     pub previous_velocity: &'a DgField,
 }
 
@@ -140,9 +140,9 @@ pub struct StokesCoefficients<'a> {
     pub dt: Option<f64>,
 }
 
-/// Inputs of one Stokes solve (docs/method.md#hdg-stokes-step).
+/// Inputs of one Stokes solve (docs/method.md#hdg-stokes-step) in dimension `D`.
 #[derive(Clone, Copy)]
-pub struct StokesInputs<'a> {
+pub struct StokesInputs<'a, const D: usize = 2> {
     /// Density `ρ` (scalar DG field, any degree ≤ 3).
     pub density: &'a DgField,
     /// Dynamic viscosity `μ` (scalar DG field, any degree ≤ 3; e.g. `μ = ρν`).
@@ -150,9 +150,9 @@ pub struct StokesInputs<'a> {
     /// `Some`: Backward-Euler step; `None`: steady Stokes (no `1/Δt` terms).
     pub time_step: Option<BackwardEuler<'a>>,
     /// Gravity `g` of the body force `ρ g`.
-    pub gravity: [f64; 2],
+    pub gravity: [f64; D],
     /// Optional extra body force `f(x)` (manufactured solutions).
-    pub force: Option<BodyForce<'a>>,
+    pub force: Option<BodyForce<'a, D>>,
 }
 
 /// Errors of the Stokes solver, with the cell, facet or side they concern.

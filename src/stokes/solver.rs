@@ -20,12 +20,12 @@ use super::assemble::{
     CellBuffers,
 };
 use super::bc::{BoundaryConditions, BoundaryData};
-use super::element::{CoefficientDegrees, ElementTables};
+use super::element::{CoefficientDegrees, ElementTables, StokesCell};
 use super::spaces::StokesSpaces;
 use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
-use crate::fem::{dim_pk, CellTables, DgField, TraceSpace};
+use crate::fem::{CellTables, DgField, TraceSpace};
 use crate::linalg::{Factorization, GatherPlan, ScatterPlan, SymmetricSolver};
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, ReferenceCell, Triangle};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -82,17 +82,18 @@ pub struct StokesSolution {
     pub statistics: StokesStatistics,
 }
 
-/// A reusable HDG Stokes solver for one mesh, spaces and boundary conditions.
-pub struct StokesSolver {
+/// A reusable HDG Stokes solver for one mesh, spaces and boundary conditions, in dimension
+/// `D` on cells `C` (default: triangles).
+pub struct StokesSolver<const D: usize = 2, C: StokesCell<D> = Triangle> {
     params: StokesParameters,
-    spaces: StokesSpaces,
-    boundary: BoundaryData,
+    spaces: StokesSpaces<D, C>,
+    boundary: BoundaryData<D>,
     plan: ScatterPlan,
     /// Assembly of the condensed matrix as a parallel gather (constraints of `boundary`).
     gather: GatherPlan,
     linear: SymmetricSolver,
-    tables: Option<ElementTables>,
-    pressure_tables: CellTables,
+    tables: Option<ElementTables<D>>,
+    pressure_tables: CellTables<D>,
     mesh_summary: String,
     buffers: CellBuffers,
     values: Vec<f64>,
@@ -116,7 +117,7 @@ struct Prepared {
     factored: bool,
 }
 
-fn mesh_summary(mesh: &Mesh) -> String {
+fn mesh_summary<const D: usize, C: ReferenceCell<D>>(mesh: &Mesh<D, C>) -> String {
     format!(
         "{} cells, {} facets, {} vertices, periodic {:?}",
         mesh.num_cells(),
@@ -126,7 +127,7 @@ fn mesh_summary(mesh: &Mesh) -> String {
     )
 }
 
-fn check_field(
+fn check_field<const D: usize>(
     field: &DgField,
     name: &'static str,
     components: usize,
@@ -134,7 +135,7 @@ fn check_field(
 ) -> Result<(), StokesError> {
     let ok = field.components == components
         && field.degree <= 3
-        && field.nodes_per_cell == dim_pk(field.degree)
+        && field.nodes_per_cell == crate::fem::trace::dim_pk_on(D, field.degree)
         && field.values.len() == num_cells * field.nodes_per_cell * components;
     if !ok {
         return Err(StokesError::FieldShape {
@@ -154,16 +155,16 @@ fn check_field(
     Ok(())
 }
 
-impl StokesSolver {
+impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
     /// Builds spaces, boundary data, the condensed pattern and its symbolic factorisation.
     ///
     /// # Errors
     /// Unsupported degree, invalid parameters, boundary conditions that do not fit the mesh,
     /// or a failed symbolic analysis.
     pub fn new(
-        mesh: &Mesh,
+        mesh: &Mesh<D, C>,
         params: StokesParameters,
-        bcs: &BoundaryConditions,
+        bcs: &BoundaryConditions<D>,
     ) -> Result<Self, StokesError> {
         if !(params.penalty > 0.0 && params.penalty.is_finite()) {
             return Err(StokesError::InvalidParameter {
@@ -226,7 +227,7 @@ impl StokesSolver {
     }
 
     /// The function spaces.
-    pub fn spaces(&self) -> &StokesSpaces {
+    pub fn spaces(&self) -> &StokesSpaces<D, C> {
         &self.spaces
     }
     /// The parameters.
@@ -234,7 +235,7 @@ impl StokesSolver {
         &self.params
     }
     /// The resolved boundary data.
-    pub fn boundary(&self) -> &BoundaryData {
+    pub fn boundary(&self) -> &BoundaryData<D> {
         &self.boundary
     }
     /// Forces a fresh numeric factorisation at the next solve (when reuse is enabled).
@@ -270,7 +271,7 @@ impl StokesSolver {
         self.linear.split_sizes()
     }
     /// Re-evaluates the prescribed velocity `g` on `Velocity` sides (time-dependent data).
-    pub fn set_boundary_velocity(&mut self, g: &dyn Fn([f64; 2]) -> [f64; 2]) {
+    pub fn set_boundary_velocity(&mut self, g: &dyn Fn([f64; D]) -> [f64; D]) {
         self.boundary.set_velocity(&self.spaces, g);
     }
 
@@ -316,7 +317,7 @@ impl StokesSolver {
         )
     }
 
-    fn check_mesh(&self, mesh: &Mesh) -> Result<(), StokesError> {
+    fn check_mesh(&self, mesh: &Mesh<D, C>) -> Result<(), StokesError> {
         let summary = mesh_summary(mesh);
         if summary != self.mesh_summary {
             return Err(StokesError::MeshMismatch {
@@ -330,7 +331,7 @@ impl StokesSolver {
     /// Element tables for these coefficient degrees (rebuilt only when they change).
     fn ensure_tables(&mut self, degrees: CoefficientDegrees) {
         if self.tables.as_ref().map(|t| t.coefficients) != Some(degrees) {
-            self.tables = Some(ElementTables::new(
+            self.tables = Some(C::element_tables(
                 self.spaces.degree,
                 degrees,
                 self.params.force_quadrature_degree,
@@ -347,7 +348,7 @@ impl StokesSolver {
     /// failed factorisation.
     pub fn prepare(
         &mut self,
-        mesh: &Mesh,
+        mesh: &Mesh<D, C>,
         coefficients: &StokesCoefficients,
     ) -> Result<(), StokesError> {
         self.assemble_matrix(mesh, coefficients)?;
@@ -362,14 +363,14 @@ impl StokesSolver {
     /// As [`StokesSolver::prepare`], without the factorisation.
     pub fn assemble_matrix(
         &mut self,
-        mesh: &Mesh,
+        mesh: &Mesh<D, C>,
         coefficients: &StokesCoefficients,
     ) -> Result<(), StokesError> {
         self.prepared = None;
         self.check_mesh(mesh)?;
         let nc = mesh.num_cells();
-        check_field(coefficients.density, "density", 1, nc)?;
-        check_field(coefficients.viscosity, "viscosity", 1, nc)?;
+        check_field::<D>(coefficients.density, "density", 1, nc)?;
+        check_field::<D>(coefficients.viscosity, "viscosity", 1, nc)?;
         if let Some(dt) = coefficients.dt {
             if !(dt > 0.0 && dt.is_finite()) {
                 return Err(StokesError::InvalidParameter {
@@ -452,8 +453,8 @@ impl StokesSolver {
     /// failed factorisation, or a condensed residual above `residual_tolerance`.
     pub fn solve(
         &mut self,
-        mesh: &Mesh,
-        inputs: &StokesInputs,
+        mesh: &Mesh<D, C>,
+        inputs: &StokesInputs<D>,
     ) -> Result<StokesSolution, StokesError> {
         self.prepare(
             mesh,
@@ -475,14 +476,14 @@ impl StokesSolver {
     /// `residual_tolerance`.
     pub fn solve_prepared(
         &mut self,
-        mesh: &Mesh,
-        inputs: &StokesInputs,
+        mesh: &Mesh<D, C>,
+        inputs: &StokesInputs<D>,
     ) -> Result<StokesSolution, StokesError> {
         self.check_mesh(mesh)?;
         let nc = mesh.num_cells();
-        check_field(inputs.density, "density", 1, nc)?;
+        check_field::<D>(inputs.density, "density", 1, nc)?;
         if let Some(ts) = inputs.time_step {
-            check_field(ts.previous_velocity, "previous_velocity", 2, nc)?;
+            check_field::<D>(ts.previous_velocity, "previous_velocity", D, nc)?;
         }
         if self.prepared.as_ref().is_some_and(|p| !p.factored) {
             self.factor_matrix()?;
@@ -565,7 +566,7 @@ impl StokesSolver {
         let mut facet_pressure = x[nub..].to_vec();
         let mut pressure_shift = 0.0;
         if self.boundary.pinned_pressure.is_some() {
-            pressure_shift = pressure.integral(mesh, &self.pressure_tables)[0] / mesh.area();
+            pressure_shift = pressure.integral(mesh, &self.pressure_tables)[0] / mesh.measure();
             pressure
                 .values
                 .iter_mut()
