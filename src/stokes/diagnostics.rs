@@ -12,9 +12,10 @@
 
 use super::spaces::facet_velocity_at;
 use crate::fem::{
-    CellTables, DgField, IntervalRule, LagrangeInterval, LagrangeTriangle, TraceSpace,
+    CellQuadrature, CellTables, DgField, IntervalRule, LagrangeCell, LagrangeInterval,
+    LagrangeTriangle, TraceSpace,
 };
-use crate::mesh::{Mesh, NO_CELL};
+use crate::mesh::{Mesh, Triangle, NO_CELL};
 use rayon::prelude::*;
 
 /// Largest values of a facet quantity at facet quadrature points and at facet end points.
@@ -22,7 +23,7 @@ use rayon::prelude::*;
 pub struct FacetMaximum {
     /// Largest value at the Gauss points.
     pub quadrature: f64,
-    /// Largest value at the facet end points.
+    /// Largest value at the facet end points (the vertices of a triangle facet).
     pub endpoints: f64,
 }
 
@@ -39,10 +40,20 @@ impl FacetMaximum {
     }
 }
 
+/// `a · b` summed in coordinate order.
+#[inline]
+fn dot<const D: usize>(a: [f64; D], b: [f64; D]) -> f64 {
+    let mut s = a[0] * b[0];
+    for i in 1..D {
+        s += a[i] * b[i];
+    }
+    s
+}
+
 /// Calls `f(weight, ∇·u_h)` at every point of a degree-2k rule of cell `c`.
-fn divergence_at_points(
-    mesh: &Mesh,
-    tables: &CellTables,
+fn divergence_at_points<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    tables: &CellTables<D>,
     velocity: &DgField,
     c: usize,
     mut f: impl FnMut(f64, f64),
@@ -54,20 +65,27 @@ fn divergence_at_points(
         let mut div = 0.0;
         for i in 0..n {
             let grad = g.push_gradient(tables.dphi[q * n + i]);
-            div += grad[0] * v[2 * i] + grad[1] * v[2 * i + 1];
+            let mut s = grad[0] * v[D * i];
+            for a in 1..D {
+                s += grad[a] * v[D * i + a];
+            }
+            div += s;
         }
         f(tables.weight(q, g), div);
     }
 }
 
-fn divergence_tables(velocity: &DgField) -> CellTables {
-    assert_eq!(velocity.components, 2);
-    CellTables::new(&LagrangeTriangle::new(velocity.degree), 2 * velocity.degree)
+fn divergence_tables<const D: usize, C: LagrangeCell<D>>(velocity: &DgField) -> CellTables<D> {
+    assert_eq!(velocity.components, D);
+    CellTables::new(&C::lagrange(velocity.degree), 2 * velocity.degree)
 }
 
-/// `‖∇·u_h‖_{L²(Ω)}` of a 2-component DG field (exact quadrature).
-pub fn divergence_l2(mesh: &Mesh, velocity: &DgField) -> f64 {
-    let tables = divergence_tables(velocity);
+/// `‖∇·u_h‖_{L²(Ω)}` of a `D`-component DG field (exact quadrature).
+pub fn divergence_l2<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    velocity: &DgField,
+) -> f64 {
+    let tables = divergence_tables::<D, C>(velocity);
     crate::fem::cell_sum(mesh.num_cells(), |c| {
         let mut s = 0.0;
         divergence_at_points(mesh, &tables, velocity, c, |w, d| s += w * d * d);
@@ -77,8 +95,11 @@ pub fn divergence_l2(mesh: &Mesh, velocity: &DgField) -> f64 {
 }
 
 /// `max_K max_x |∇·u_h|` over the points of a degree-2k rule (pointwise divergence monitor).
-pub fn divergence_max(mesh: &Mesh, velocity: &DgField) -> f64 {
-    let tables = divergence_tables(velocity);
+pub fn divergence_max<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    velocity: &DgField,
+) -> f64 {
+    let tables = divergence_tables::<D, C>(velocity);
     (0..mesh.num_cells())
         .into_par_iter()
         .map(|c| {
@@ -89,31 +110,66 @@ pub fn divergence_max(mesh: &Mesh, velocity: &DgField) -> f64 {
         .reduce(|| 0.0, f64::max)
 }
 
-/// Sample parameters along a facet: Gauss points of degree `2k + 2`, then the end points.
-fn facet_parameters(k: usize) -> (Vec<f64>, usize) {
-    let mut t = IntervalRule::new(2 * k + 2).points;
-    let nq = t.len();
-    t.extend([0.0, 1.0]);
-    (t, nq)
+/// Sample points of a facet in its `D − 1` parameters (two slots; the second unused on
+/// edges): Gauss points of degree `2k + 2`, then the end points (vertices); and how many are
+/// Gauss points.
+fn facet_parameters<const D: usize>(k: usize) -> (Vec<[f64; 2]>, usize) {
+    if D == 2 {
+        let mut t: Vec<[f64; 2]> = IntervalRule::new(2 * k + 2)
+            .points
+            .iter()
+            .map(|&t| [t, 0.0])
+            .collect();
+        let nq = t.len();
+        t.extend([[0.0, 0.0], [1.0, 0.0]]);
+        (t, nq)
+    } else {
+        let mut t = <Triangle as CellQuadrature<2>>::rule(2 * k + 2).points;
+        let nq = t.len();
+        t.extend([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]);
+        (t, nq)
+    }
 }
 
-fn point_on(a: [f64; 2], b: [f64; 2], t: f64) -> [f64; 2] {
-    [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
+/// The point of parameters `t` on the facet with canonical vertices `v` (in 2D `a + t(b − a)`).
+fn point_on<const D: usize>(v: &[[f64; D]], t: [f64; 2]) -> [f64; D] {
+    std::array::from_fn(|d| {
+        let mut x = v[0][d] + t[0] * (v[1][d] - v[0][d]);
+        if D == 3 {
+            x += t[1] * (v[2][d] - v[0][d]);
+        }
+        x
+    })
+}
+
+/// The canonical vertex coordinates of facet `f`.
+fn facet_vertices<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    f: usize,
+) -> Vec<[f64; D]> {
+    mesh.facets[f]
+        .vertices
+        .iter()
+        .map(|&v| mesh.vertices[v as usize])
+        .collect()
 }
 
 /// `max |[[u_h·n]]|` over interior facets, periodic pairs included, evaluating each side's own
 /// polynomial at the same points (pointwise H(div) conformity, method.md#divergence-free-velocity).
-pub fn normal_jump_max(mesh: &Mesh, velocity: &DgField) -> FacetMaximum {
-    assert_eq!(velocity.components, 2);
-    let basis = LagrangeTriangle::new(velocity.degree);
-    let (ts, nq) = facet_parameters(velocity.degree);
+pub fn normal_jump_max<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    velocity: &DgField,
+) -> FacetMaximum {
+    assert_eq!(velocity.components, D);
+    let basis = C::lagrange(velocity.degree);
+    let (ts, nq) = facet_parameters::<D>(velocity.degree);
     (0..mesh.facets.len())
         .into_par_iter()
         .filter_map(|f| {
             let facet = &mesh.facets[f];
             let c0 = facet.cells[0] as usize;
             let (c1, shift) = if facet.cells[1] != NO_CELL {
-                (facet.cells[1] as usize, [0.0, 0.0])
+                (facet.cells[1] as usize, [0.0; D])
             } else {
                 let p = facet.partner? as usize;
                 if p < f {
@@ -121,24 +177,26 @@ pub fn normal_jump_max(mesh: &Mesh, velocity: &DgField) -> FacetMaximum {
                 }
                 let a = mesh.vertices[facet.vertices[0] as usize];
                 let b = mesh.vertices[mesh.facets[p].vertices[0] as usize];
-                (mesh.facets[p].cells[0] as usize, [b[0] - a[0], b[1] - a[1]])
+                (
+                    mesh.facets[p].cells[0] as usize,
+                    std::array::from_fn(|d| b[d] - a[d]),
+                )
             };
             let nrm = mesh.facet_geometry(c0)[facet.local[0] as usize].normal;
-            let a = mesh.vertices[facet.vertices[0] as usize];
-            let b = mesh.vertices[facet.vertices[1] as usize];
+            let v = facet_vertices(mesh, f);
             let mut out = FacetMaximum::default();
             for (s, &t) in ts.iter().enumerate() {
-                let x = point_on(a, b, t);
-                let (mut u0, mut u1) = ([0.0; 2], [0.0; 2]);
+                let x = point_on(&v, t);
+                let (mut u0, mut u1) = ([0.0; D], [0.0; D]);
                 velocity.eval(mesh, &basis, c0, x, &mut u0);
                 velocity.eval(
                     mesh,
                     &basis,
                     c1,
-                    [x[0] + shift[0], x[1] + shift[1]],
+                    std::array::from_fn(|d| x[d] + shift[d]),
                     &mut u1,
                 );
-                let jump = ((u0[0] - u1[0]) * nrm[0] + (u0[1] - u1[1]) * nrm[1]).abs();
+                let jump = dot(std::array::from_fn(|d| u0[d] - u1[d]), nrm).abs();
                 if s < nq {
                     out.quadrature = out.quadrature.max(jump);
                 } else {
@@ -151,18 +209,21 @@ pub fn normal_jump_max(mesh: &Mesh, velocity: &DgField) -> FacetMaximum {
 }
 
 /// `max |u_h·n − ū_h·n|` over exterior (non-periodic) boundary facets.
-pub fn boundary_normal_leak(
-    mesh: &Mesh,
+pub fn boundary_normal_leak<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
     velocity: &DgField,
     facet_velocity: &[f64],
     space: &TraceSpace,
 ) -> FacetMaximum {
-    assert_eq!(velocity.components, 2);
-    let basis = LagrangeTriangle::new(velocity.degree);
-    let (ts, nq) = facet_parameters(velocity.degree);
-    let trace = LagrangeInterval {
-        degree: space.degree,
-    };
+    assert_eq!(velocity.components, D);
+    let basis = C::lagrange(velocity.degree);
+    let (ts, nq) = facet_parameters::<D>(velocity.degree);
+    let (edge, triangle) = (
+        LagrangeInterval {
+            degree: space.degree,
+        },
+        LagrangeTriangle::new(space.degree),
+    );
     (0..mesh.facets.len())
         .into_par_iter()
         .filter(|&f| mesh.is_exterior(f))
@@ -171,16 +232,20 @@ pub fn boundary_normal_leak(
             let c = facet.cells[0] as usize;
             let j = facet.local[0] as usize;
             let nrm = mesh.facet_geometry(c)[j].normal;
-            let a = mesh.vertices[facet.vertices[0] as usize];
-            let b = mesh.vertices[facet.vertices[1] as usize];
+            let v = facet_vertices(mesh, f);
             let mut out = FacetMaximum::default();
-            let mut phib = [0.0; 4];
+            let mut phib = [0.0; 10];
+            let m = space.nodes_per_facet();
             for (s, &t) in ts.iter().enumerate() {
-                let mut u = [0.0; 2];
-                velocity.eval(mesh, &basis, c, point_on(a, b, t), &mut u);
-                trace.eval_into(t, &mut phib);
-                let ub = facet_velocity_at(space, facet_velocity, c, j, &phib[..trace.dim()]);
-                let leak = ((u[0] - ub[0]) * nrm[0] + (u[1] - ub[1]) * nrm[1]).abs();
+                let mut u = [0.0; D];
+                velocity.eval(mesh, &basis, c, point_on(&v, t), &mut u);
+                if D == 2 {
+                    edge.eval_into(t[0], &mut phib);
+                } else {
+                    triangle.eval_into(t, &mut phib);
+                }
+                let ub = facet_velocity_at::<D>(space, facet_velocity, c, j, &phib[..m]);
+                let leak = dot(std::array::from_fn(|d| u[d] - ub[d]), nrm).abs();
                 if s < nq {
                     out.quadrature = out.quadrature.max(leak);
                 } else {
@@ -193,24 +258,32 @@ pub fn boundary_normal_leak(
 }
 
 /// `‖u_h − u‖_{L²(Ω)}` against an exact velocity (rule of degree `2k + 6`).
-pub fn velocity_l2_error<F>(mesh: &Mesh, velocity: &DgField, exact: F) -> f64
+pub fn velocity_l2_error<const D: usize, C: LagrangeCell<D>, F>(
+    mesh: &Mesh<D, C>,
+    velocity: &DgField,
+    exact: F,
+) -> f64
 where
-    F: Fn([f64; 2]) -> [f64; 2] + Sync,
+    F: Fn([f64; D]) -> [f64; D] + Sync,
 {
-    let basis = LagrangeTriangle::new(velocity.degree);
+    let basis = C::lagrange(velocity.degree);
     let tables = CellTables::new(&basis, 2 * velocity.degree + 6);
     velocity.l2_error(mesh, &tables, |x, out| out.copy_from_slice(&exact(x)))
 }
 
 /// `‖(p_h − p̄_h^Ω) − (p − p̄^Ω)‖_{L²(Ω)}`: the pressure error after subtracting the mean of
 /// each (the pressure is defined up to a constant when the gauge is pinned, method.md#stokes-boundary-conditions).
-pub fn pressure_l2_error<F>(mesh: &Mesh, pressure: &DgField, exact: F) -> f64
+pub fn pressure_l2_error<const D: usize, C: LagrangeCell<D>, F>(
+    mesh: &Mesh<D, C>,
+    pressure: &DgField,
+    exact: F,
+) -> f64
 where
-    F: Fn([f64; 2]) -> f64 + Sync,
+    F: Fn([f64; D]) -> f64 + Sync,
 {
-    let basis = LagrangeTriangle::new(pressure.degree);
+    let basis = C::lagrange(pressure.degree);
     let tables = CellTables::new(&basis, 2 * pressure.degree + 8);
-    let area = mesh.area();
+    let area = mesh.measure();
     let mean_h = pressure.integral(mesh, &tables)[0] / area;
     let mean_exact = crate::fem::cell_sum(mesh.num_cells(), |c| {
         let g = mesh.cell_geometry(c);

@@ -238,6 +238,72 @@ pub fn solve_manufactured(
     })
 }
 
+/// The manufactured solution on the unit cube (3D): the velocity `U = ∇ × (ψ, ψ, ψ)` with
+/// `ψ = a(x) a(y) a(z)`, divergence-free and zero on the boundary of the cube (`a` and `a'`
+/// vanish at 0 and 1), and the pressure `P = cos πx cos πy cos πz` (zero mean); steady, `μ = 1`:
+/// `f = ∇P − ΔU` (validation.md#hdg-stokes-manufactured-solutions).
+pub mod cube {
+    use super::{a, d2a, d3a, da, PI};
+
+    /// `a` and its first three derivatives at `s`.
+    fn derivatives(s: f64) -> [f64; 4] {
+        [a(s), da(s), d2a(s), d3a(s)]
+    }
+
+    /// `∂^orders ψ` for `ψ = a(x) a(y) a(z)` (derivative order per direction).
+    fn term(x: [f64; 3], orders: [usize; 3]) -> f64 {
+        (0..3).map(|d| derivatives(x[d])[orders[d]]).product()
+    }
+
+    /// `∇ × (φ, φ, φ) = (∂_y φ − ∂_z φ, ∂_z φ − ∂_x φ, ∂_x φ − ∂_y φ)` for `φ = ∂^base ψ`.
+    fn curl_of(x: [f64; 3], base: [usize; 3]) -> [f64; 3] {
+        let d = |i: usize| {
+            let mut o = base;
+            o[i] += 1;
+            term(x, o)
+        };
+        [d(1) - d(2), d(2) - d(0), d(0) - d(1)]
+    }
+
+    /// The velocity `U(x)`.
+    pub fn velocity(x: [f64; 3]) -> [f64; 3] {
+        curl_of(x, [0, 0, 0])
+    }
+
+    /// `ΔU = ∇ × (Δψ, Δψ, Δψ)`.
+    pub fn velocity_laplacian(x: [f64; 3]) -> [f64; 3] {
+        let mut l = [0.0; 3];
+        for d in 0..3 {
+            let mut o = [0; 3];
+            o[d] = 2;
+            let c = curl_of(x, o);
+            (0..3).for_each(|i| l[i] += c[i]);
+        }
+        l
+    }
+
+    /// The pressure `P(x)`.
+    pub fn pressure(x: [f64; 3]) -> f64 {
+        (PI * x[0]).cos() * (PI * x[1]).cos() * (PI * x[2]).cos()
+    }
+
+    /// `∇P`.
+    pub fn pressure_gradient(x: [f64; 3]) -> [f64; 3] {
+        let (c, s) = (x.map(|v| (PI * v).cos()), x.map(|v| (PI * v).sin()));
+        [
+            -PI * s[0] * c[1] * c[2],
+            -PI * c[0] * s[1] * c[2],
+            -PI * c[0] * c[1] * s[2],
+        ]
+    }
+
+    /// The steady force `f = ∇P − μ ΔU`.
+    pub fn steady_force(mu: f64, x: [f64; 3]) -> [f64; 3] {
+        let (g, l) = (pressure_gradient(x), velocity_laplacian(x));
+        std::array::from_fn(|i| g[i] - mu * l[i])
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

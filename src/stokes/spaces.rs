@@ -147,22 +147,23 @@ impl<const D: usize, C: LagrangeCell<D>> StokesSpaces<D, C> {
 /// Value of the facet velocity `ū_h` on local facet `j` of cell `c` at a point whose facet basis
 /// values (canonical order `A → B`, e.g. `FacetTables::facet_phi(q)`) are `facet_phi`.
 ///
-/// `values` are the facet-velocity values, `2 d + comp` for trace dof `d` (see
+/// `values` are the facet-velocity values, `D d + comp` for trace dof `d` (see
 /// [`super::StokesSolution::facet_velocity`]). Dot with the outward normal for the flux `ū_h·n`.
 #[inline]
-pub fn facet_velocity_at(
+pub fn facet_velocity_at<const D: usize>(
     space: &TraceSpace,
     values: &[f64],
     c: usize,
     j: usize,
     facet_phi: &[f64],
-) -> [f64; 2] {
+) -> [f64; D] {
     let dofs = space.cell_dofs(c);
-    let mut u = [0.0; 2];
+    let mut u = [0.0; D];
     for (r, phi) in facet_phi.iter().enumerate().take(space.nodes_per_facet()) {
         let d = dofs[space.facet_node(c, j, r)] as usize;
-        u[0] += phi * values[2 * d];
-        u[1] += phi * values[2 * d + 1];
+        for (comp, uc) in u.iter_mut().enumerate() {
+            *uc += phi * values[D * d + comp];
+        }
     }
     u
 }
