@@ -608,6 +608,63 @@ mod tests {
         }
     }
 
+    /// Asserts that the local matrix `[[A, G], [Gᵀ, B_S]]` is symmetric and `A_uu` is SPD.
+    fn assert_symmetric_with_spd_a(b: &StokesBlocks, label: &str) {
+        let (nu, nf) = (b.nu, b.nf);
+        let scale = b.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for i in 0..nu {
+            for j in 0..nu {
+                assert!(
+                    (b.a[i * nu + j] - b.a[j * nu + i]).abs() < 1e-13 * scale,
+                    "{label}"
+                );
+            }
+        }
+        let scale_f = b.bf.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+        for i in 0..nf {
+            for j in 0..nf {
+                let e = (b.bf[i * nf + j] - b.bf[j * nf + i]).abs();
+                assert!(e < 1e-13 * scale_f, "{label}: B_S ({i},{j})");
+            }
+        }
+        let mut l = b.a.clone();
+        assert!(
+            cholesky_in_place(&mut l, nu, 1e-12).is_ok(),
+            "{label}: A_uu SPD"
+        );
+    }
+
+    /// Asserts the local momentum rows `A u + B p + G X̄ = Q` for the nodal values of `u`, `p`
+    /// in the cell of geometry `g` and the facet unknowns `xf`.
+    fn assert_momentum_rows<const D: usize, C: LagrangeCell<D>>(
+        b: &StokesBlocks,
+        spaces: &StokesSpaces<D, C>,
+        g: &CellGeometry<D>,
+        (u, p): (impl Fn([f64; D]) -> [f64; D], impl Fn([f64; D]) -> f64),
+        xf: &[f64],
+        label: &str,
+    ) {
+        let xu: Vec<f64> = spaces
+            .velocity_basis
+            .nodes()
+            .iter()
+            .flat_map(|xi| u(g.to_physical(*xi)))
+            .collect();
+        let xp: Vec<f64> = spaces
+            .pressure_basis
+            .nodes()
+            .iter()
+            .map(|xi| p(g.to_physical(*xi)))
+            .collect();
+        for row in 0..b.nu {
+            let mut r = -b.q[row];
+            r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
+            r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
+            r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
+            assert!(r.abs() < 1e-12, "{label} row {row}: residual {r:e}");
+        }
+    }
+
     #[test]
     fn local_matrix_is_symmetric_and_a_uu_is_spd() {
         for k in 1..=3 {
@@ -622,25 +679,7 @@ mod tests {
                         let mut b = StokesBlocks::new(&spaces);
                         let cd = cell_data(&mesh, &spaces, 1, &rho, &mu, dt.map(|_| &us[..]));
                         cell_blocks(&tables, &cd, &params(dt, k), &mut b);
-                        let (nu, nf) = (b.nu, b.nf);
-                        let scale = b.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-                        for i in 0..nu {
-                            for j in 0..nu {
-                                assert!((b.a[i * nu + j] - b.a[j * nu + i]).abs() < 1e-13 * scale);
-                            }
-                        }
-                        let scale_f = b.bf.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-                        for i in 0..nf {
-                            for j in 0..nf {
-                                let e = (b.bf[i * nf + j] - b.bf[j * nf + i]).abs();
-                                assert!(e < 1e-13 * scale_f, "k {k} B_S ({i},{j})");
-                            }
-                        }
-                        let mut l = b.a.clone();
-                        assert!(
-                            cholesky_in_place(&mut l, nu, 1e-12).is_ok(),
-                            "A_uu SPD, k {k}"
-                        );
+                        assert_symmetric_with_spd_a(&b, &format!("k {k} {kind:?} {dt:?}"));
                     }
                 }
             }
@@ -730,27 +769,9 @@ mod tests {
             let cd = cell_data(&mesh, &spaces, c, &rho, &mu, None);
             let mut b = StokesBlocks::new(&spaces);
             cell_blocks(&tables, &cd, &pr, &mut b);
-            let g = mesh.cell_geometry(c);
-            let xu: Vec<f64> = spaces
-                .velocity_basis
-                .nodes
-                .iter()
-                .flat_map(|xi| u(g.to_physical(*xi)))
-                .collect();
-            let xp: Vec<f64> = spaces
-                .pressure_basis
-                .nodes
-                .iter()
-                .map(|xi| p(g.to_physical(*xi)))
-                .collect();
             let xf = facet_vector(&mesh, &spaces, c, u, p);
-            for row in 0..b.nu {
-                let mut r = -b.q[row];
-                r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
-                r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
-                r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
-                assert!(r.abs() < 1e-12, "k {k} row {row}: residual {r:e}");
-            }
+            let g = mesh.cell_geometry(c);
+            assert_momentum_rows(&b, &spaces, g, (u, p), &xf, &format!("k {k}"));
         }
     }
 
@@ -788,8 +809,8 @@ mod tests {
         //! The same kernels on tetrahedra: symmetry, definiteness and consistency with a
         //! polynomial solution of the space.
         use super::super::*;
+        use super::{assert_momentum_rows, assert_symmetric_with_spd_a};
         use crate::fem::TraceKind;
-        use crate::linalg::cholesky_in_place;
         use crate::mesh::{cuboid, Mesh, Tetrahedron};
 
         type TetMesh = Mesh<3, Tetrahedron>;
@@ -847,26 +868,8 @@ mod tests {
                         let mut b = StokesBlocks::new(&spaces);
                         let cd = cell_data(&mesh, &spaces, 5, &rho, &mu, dt.map(|_| &us[..]));
                         cell_blocks(&tables, &cd, &params(dt, k), &mut b);
-                        let (nu, nf) = (b.nu, b.nf);
-                        assert_eq!(nu, 3 * (k + 1) * (k + 2) * (k + 3) / 6);
-                        let scale = b.a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-                        for i in 0..nu {
-                            for j in 0..nu {
-                                assert!((b.a[i * nu + j] - b.a[j * nu + i]).abs() < 1e-13 * scale);
-                            }
-                        }
-                        let scale_f = b.bf.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-                        for i in 0..nf {
-                            for j in 0..nf {
-                                let e = (b.bf[i * nf + j] - b.bf[j * nf + i]).abs();
-                                assert!(e < 1e-13 * scale_f, "k {k} B_S ({i},{j})");
-                            }
-                        }
-                        let mut l = b.a.clone();
-                        assert!(
-                            cholesky_in_place(&mut l, nu, 1e-12).is_ok(),
-                            "A_uu SPD, k {k}"
-                        );
+                        assert_eq!(b.nu, 3 * (k + 1) * (k + 2) * (k + 3) / 6);
+                        assert_symmetric_with_spd_a(&b, &format!("k {k} {kind:?} {dt:?}"));
                     }
                 }
             }
@@ -931,30 +934,10 @@ mod tests {
                         let cd = cell_data(&mesh, &spaces, c, &rho, &mu, None);
                         let mut b = StokesBlocks::new(&spaces);
                         cell_blocks(&tables, &cd, &pr, &mut b);
-                        let g = mesh.cell_geometry(c);
-                        let xu: Vec<f64> = spaces
-                            .velocity_basis
-                            .nodes
-                            .iter()
-                            .flat_map(|xi| u(g.to_physical(*xi)))
-                            .collect();
-                        let xp: Vec<f64> = spaces
-                            .pressure_basis
-                            .nodes
-                            .iter()
-                            .map(|xi| p(g.to_physical(*xi)))
-                            .collect();
                         let xf = facet_vector(&mesh, &spaces, c, u, p);
-                        for row in 0..b.nu {
-                            let mut r = -b.q[row];
-                            r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
-                            r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
-                            r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
-                            assert!(
-                                r.abs() < 1e-12,
-                                "k {k} {kind:?} cell {c} row {row}: residual {r:e}"
-                            );
-                        }
+                        let g = mesh.cell_geometry(c);
+                        let label = format!("k {k} {kind:?} cell {c}");
+                        assert_momentum_rows(&b, &spaces, g, (u, p), &xf, &label);
                     }
                 }
             }
