@@ -660,7 +660,7 @@ mod tests {
             let mut r = -b.q[row];
             r += dot(&b.a[row * b.nu..(row + 1) * b.nu], &xu);
             r += dot(&b.b[row * b.np..(row + 1) * b.np], &xp);
-            r += dot(&b.g[row * b.nf..(row + 1) * b.nf], &xf);
+            r += dot(&b.g[row * b.nf..(row + 1) * b.nf], xf);
             assert!(r.abs() < 1e-12, "{label} row {row}: residual {r:e}");
         }
     }
