@@ -3,11 +3,12 @@
 //! kernel [`condensed_cell`] (rayon over cells) and the scatter of the condensed cell systems
 //! into the global facet matrix and right-hand sides.
 
+use super::kernel::dot_d;
 use super::kernel::{
     condensed_cell, fixed_terms, CellData, CondensedCell, KernelParameters, KernelTables, Scratch,
 };
 use super::{Advection, PdeProjection, PdeProjectionInput};
-use crate::fem::{dim_pk, LagrangeInterval};
+use crate::fem::{CellBasis, LagrangeCell};
 use crate::mesh::Mesh;
 use crate::projection::ProjectionError;
 use rayon::prelude::*;
@@ -31,18 +32,22 @@ pub(super) struct FixedTerms {
     values: Vec<f64>,
 }
 
-impl PdeProjection {
+impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
+    /// Facet dofs of one cell, `C::NUM_FACETS` facets × `m` nodes.
+    pub(super) fn cell_facet_dofs(&self) -> usize {
+        C::NUM_FACETS * self.facet_tables.num_facet_basis
+    }
+
     /// (Re)computes [`FixedTerms`] when absent or computed with other `β`, `ζ`.
-    pub(super) fn update_fixed_terms(&mut self, mesh: &Mesh) {
+    pub(super) fn update_fixed_terms(&mut self, mesh: &Mesh<D, C>) {
         let (beta, zeta) = (self.params.beta, self.params.zeta);
         if self.fixed.params == Some((beta, zeta)) {
             return;
         }
         let n = self.basis.dim();
-        let m = self.degree() + 1;
-        let nfd = 3 * m;
+        let nfd = self.cell_facet_dofs();
         let stride = n * n + n * nfd + nfd * nfd;
-        let tables = KernelTables {
+        let tables: KernelTables<D, C> = KernelTables {
             basis: &self.basis,
             cell: &self.cell_tables,
             facet: &self.facet_tables,
@@ -63,24 +68,36 @@ impl PdeProjection {
     }
 
     /// Fills `self.flux` with `(a·n_K) w̄` at every facet quadrature point of every cell.
-    fn compute_flux(&mut self, mesh: &Mesh, advection: &Advection, facet_weight: Option<&[f64]>) {
+    fn compute_flux(
+        &mut self,
+        mesh: &Mesh<D, C>,
+        advection: &Advection<D, C>,
+        facet_weight: Option<&[f64]>,
+    ) {
+        // a trace field: its facet basis at the facet points, tabulated once per degree
+        if let Advection::Trace { space, .. } = advection {
+            if self.trace_phi.as_ref().map(|t| t.0) != Some(space.degree) {
+                let phi = (self.facet_basis)(space.degree, &self.facet_tables.rule);
+                self.trace_phi = Some((space.degree, phi));
+            }
+        }
         let nq = self.facet_tables.num_points();
         let ft = &self.facet_tables;
         let trace = &self.trace;
+        let trace_phi = self.trace_phi.as_ref().map_or(&[][..], |t| &t.1[..]);
         self.flux
-            .par_chunks_mut(3 * nq)
+            .par_chunks_mut(C::NUM_FACETS * nq)
             .enumerate()
             .for_each(|(c, out)| {
                 let fgs = mesh.facet_geometry(c);
-                let mut fphi = [0.0; 8];
-                for j in 0..3 {
+                for j in 0..C::NUM_FACETS {
                     let fg = &fgs[j];
                     let f = mesh.cell_facets[c][j] as usize;
                     for q in 0..nq {
                         let u = match advection {
                             Advection::Constant(a) => *a,
                             Advection::Cell { basis, field } => {
-                                let mut u = [0.0; 2];
+                                let mut u = [0.0; D];
                                 field.eval_reference(
                                     *basis,
                                     c,
@@ -90,14 +107,13 @@ impl PdeProjection {
                                 u
                             }
                             Advection::Trace { space, values } => {
-                                let lb = LagrangeInterval {
-                                    degree: space.degree,
-                                };
-                                lb.eval_into(ft.rule.point(q), &mut fphi);
-                                let mut u = [0.0; 2];
-                                for (r, &d) in space.facet_dofs(f).iter().enumerate() {
-                                    u[0] += fphi[r] * values[2 * d as usize];
-                                    u[1] += fphi[r] * values[2 * d as usize + 1];
+                                let dofs = space.facet_dofs(f);
+                                let fphi = &trace_phi[q * dofs.len()..(q + 1) * dofs.len()];
+                                let mut u = [0.0; D];
+                                for (r, &d) in dofs.iter().enumerate() {
+                                    for (comp, v) in u.iter_mut().enumerate() {
+                                        *v += fphi[r] * values[D * d as usize + comp];
+                                    }
                                 }
                                 u
                             }
@@ -112,7 +128,7 @@ impl PdeProjection {
                                 .map(|(&d, p)| wv[d as usize] * p)
                                 .sum();
                         }
-                        out[j * nq + q] = (u[0] * fg.normal[0] + u[1] * fg.normal[1]) * w;
+                        out[j * nq + q] = dot_d(u, fg.normal) * w;
                     }
                 }
             });
@@ -123,15 +139,14 @@ impl PdeProjection {
     /// sides.
     pub(super) fn assemble(
         &mut self,
-        mesh: &Mesh,
-        input: &PdeProjectionInput,
+        mesh: &Mesh<D, C>,
+        input: &PdeProjectionInput<D, C>,
     ) -> Result<Assembled, ProjectionError> {
         let t0 = Instant::now();
         let dim = input.particles.dim;
-        let k = self.degree();
-        let n = dim_pk(k);
-        let m = k + 1;
-        let nfd = 3 * m;
+        let n = self.basis.dim();
+        let nfd = self.cell_facet_dofs();
+        let nf = C::NUM_FACETS;
         let nl = n + 1;
         let nc = mesh.num_cells();
         self.compute_flux(mesh, &input.advection, input.facet_weight);
@@ -142,7 +157,7 @@ impl PdeProjection {
         let stride = self.fixed.stride;
         let fixed = &self.fixed.values;
         let (flux, unit_weights) = (&self.flux, &self.unit_weights);
-        let tables = KernelTables {
+        let tables: KernelTables<D, C> = KernelTables {
             basis: &self.basis,
             cell: &self.cell_tables,
             facet: &self.facet_tables,
@@ -164,7 +179,7 @@ impl PdeProjection {
                     particles: &input.particles,
                     fixed: &fixed[c * stride..(c + 1) * stride],
                     unit_weights: &unit_weights[c * n..(c + 1) * n],
-                    flux: &flux[c * 3 * nq..(c + 1) * 3 * nq],
+                    flux: &flux[c * nf * nq..(c + 1) * nf * nq],
                     old_integrals: &input.old_integrals[c * dim..(c + 1) * dim],
                 };
                 let out = CondensedCell {

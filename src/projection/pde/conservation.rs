@@ -4,11 +4,11 @@
 
 use super::kernel::weight_at;
 use super::{PdeProjection, PdeProjectionInput};
-use crate::fem::{CellTables, DgField};
-use crate::mesh::Mesh;
+use crate::fem::{CellBasis, CellTables, DgField, LagrangeCell};
+use crate::mesh::{Mesh, ReferenceCell};
 use rayon::prelude::*;
 
-impl PdeProjection {
+impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
     /// `∫_K ψ` per cell and component of a field of this projection's space, with the same
     /// arithmetic as the constraint row (use it for `old_integrals` and for mass balances).
     pub fn cell_integrals(&self, field: &DgField) -> Vec<f64> {
@@ -28,11 +28,11 @@ impl PdeProjection {
         out
     }
 
-    /// `∫_Ω ψ` per component (up to 2): compensated sum of [`PdeProjection::cell_integrals`].
-    pub fn integral(&self, field: &DgField) -> [f64; 2] {
+    /// `∫_Ω ψ` per component (up to `D`): compensated sum of [`PdeProjection::cell_integrals`].
+    pub fn integral(&self, field: &DgField) -> [f64; D] {
         let ci = self.cell_integrals(field);
         let dim = field.components;
-        let mut s = [0.0; 2];
+        let mut s = [0.0; D];
         for (comp, v) in s.iter_mut().enumerate().take(dim) {
             *v = compensated_sum(ci.iter().skip(comp).step_by(dim).copied());
         }
@@ -44,24 +44,25 @@ impl PdeProjection {
     /// `∫ w ψ_h`.
     pub(super) fn conservation(
         &self,
-        mesh: &Mesh,
-        input: &PdeProjectionInput,
+        mesh: &Mesh<D, C>,
+        input: &PdeProjectionInput<D, C>,
         field: &DgField,
         facet_values: &[f64],
-    ) -> Balance {
+    ) -> Balance<D> {
         let dim = field.components;
         let n = field.nodes_per_cell;
         let nd = self.trace.num_dofs;
         let nq = self.facet_tables.num_points();
-        let m = self.degree() + 1;
+        let m = self.facet_tables.num_facet_basis;
+        let nf = C::NUM_FACETS;
         let (ct, ft) = (&self.cell_tables, &self.facet_tables);
-        let per_cell: Vec<Balance> = (0..mesh.num_cells())
+        let per_cell: Vec<Balance<D>> = (0..mesh.num_cells())
             .into_par_iter()
             .map(|c| {
                 let geo = mesh.cell_geometry(c);
                 let vals = field.cell(c);
                 let mut b = Balance::default();
-                let mut cellsum = [0.0; 2];
+                let mut cellsum = [0.0; D];
                 match input.cell_weight {
                     None => {
                         let gw = &self.unit_weights[c * n..(c + 1) * n];
@@ -86,17 +87,17 @@ impl PdeProjection {
                         }
                     }
                 }
-                let mut r = [0.0; 2];
+                let mut r = [0.0; D];
                 for comp in 0..dim {
                     b.integral[comp] = cellsum[comp];
                     r[comp] = (cellsum[comp] - input.old_integrals[c * dim + comp]) / input.dt;
                 }
                 let dofs = self.trace.cell_dofs(c);
-                for j in 0..3 {
+                for j in 0..nf {
                     let fg = &mesh.facet_geometry(c)[j];
                     let exterior = mesh.is_exterior(mesh.cell_facets[c][j] as usize);
                     for q in 0..nq {
-                        let w = ft.weight(q, fg) * self.flux[(c * 3 + j) * nq + q];
+                        let w = ft.weight(q, fg) * self.flux[(c * nf + j) * nq + q];
                         let fphi = ft.facet_phi(q);
                         for comp in 0..dim {
                             let mut v = 0.0;
@@ -110,16 +111,20 @@ impl PdeProjection {
                         }
                     }
                 }
-                b.residual = r[0] * r[0] + r[1] * r[1];
+                // Σ_comp r², summed in component order from the first square
+                b.residual = r[0] * r[0];
+                for v in &r[1..] {
+                    b.residual += v * v;
+                }
                 b
             })
             .collect();
         // serial, cell-ordered, compensated sums: reproducible bit for bit, and accurate to a
         // few ulp of the total (a plain sum of ~10⁵ cell masses would add ~10⁻¹⁴ of noise)
         let mut out = Balance::default();
-        let total = |f: &dyn Fn(&Balance) -> f64| compensated_sum(per_cell.iter().map(f));
+        let total = |f: &dyn Fn(&Balance<D>) -> f64| compensated_sum(per_cell.iter().map(f));
         out.residual = total(&|b| b.residual);
-        for comp in 0..2 {
+        for comp in 0..D {
             out.boundary_flux[comp] = total(&|b| b.boundary_flux[comp]);
             out.integral[comp] = total(&|b| b.integral[comp]);
         }
@@ -142,17 +147,28 @@ pub fn compensated_sum(values: impl Iterator<Item = f64>) -> f64 {
     sum + comp
 }
 
-#[derive(Clone, Copy, Default)]
-pub(super) struct Balance {
+/// The conservation balance of one cell or of the mesh (`D` components at most).
+#[derive(Clone, Copy)]
+pub(super) struct Balance<const D: usize> {
     /// Eq. (14) (after [`Balance::finish`]; per cell its square).
     pub(super) residual: f64,
     /// Boundary flux per component.
-    pub(super) boundary_flux: [f64; 2],
+    pub(super) boundary_flux: [f64; D],
     /// `∫ w ψ_h` per component.
-    pub(super) integral: [f64; 2],
+    pub(super) integral: [f64; D],
 }
 
-impl Balance {
+impl<const D: usize> Default for Balance<D> {
+    fn default() -> Self {
+        Balance {
+            residual: 0.0,
+            boundary_flux: [0.0; D],
+            integral: [0.0; D],
+        }
+    }
+}
+
+impl<const D: usize> Balance<D> {
     fn finish(mut self) -> Self {
         self.residual = self.residual.sqrt();
         self
@@ -160,7 +176,11 @@ impl Balance {
 }
 
 /// `∫_K ψ` per cell and component of a DG field (the `old_integrals` input for `ψ* = ψ_h^n`).
-pub fn cell_integrals(mesh: &Mesh, tables: &CellTables, field: &DgField) -> Vec<f64> {
+pub fn cell_integrals<const D: usize, C: ReferenceCell<D>>(
+    mesh: &Mesh<D, C>,
+    tables: &CellTables<D>,
+    field: &DgField,
+) -> Vec<f64> {
     let n = field.nodes_per_cell;
     let dim = field.components;
     let mut out = vec![0.0; mesh.num_cells() * dim];

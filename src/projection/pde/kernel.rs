@@ -11,48 +11,52 @@
 //!
 //! The loops over cells that call them are in `assemble.rs`.
 
-use crate::fem::{CellTables, DgField, FacetTables, LagrangeTriangle, MAX_BASIS};
-use crate::mesh::{CellGeometry, FacetGeometry, Mesh};
+use super::Basis;
+use crate::fem::{
+    Buffer, CellBasis, CellTables, DgField, FacetTables, LagrangeCell, LagrangeTetrahedron,
+    LagrangeTriangle,
+};
+use crate::mesh::{CellGeometry, FacetGeometry, Mesh, ReferenceCell, Triangle};
 use crate::projection::{particle_contributions, ParticleView, ProjectionError, UNISOLVENCE_TOL};
+
+/// The stack buffer of one `D`-vector per cell basis function of the cell `C`.
+type Vectors<const D: usize, C> = <Basis<D, C> as CellBasis<D>>::Vectors;
 
 /// The tabulations every cell kernel reads: the cell basis `P_k`, its cell rule (degree `3k`)
 /// and its facet rule with the facet basis (degree `3k + 1`).
-#[derive(Clone, Copy)]
-pub(crate) struct KernelTables<'a> {
+pub(crate) struct KernelTables<'a, const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// Cell basis `P_k`.
-    pub basis: &'a LagrangeTriangle,
+    pub basis: &'a Basis<D, C>,
     /// Cell quadrature tables of the basis.
-    pub cell: &'a CellTables,
+    pub cell: &'a CellTables<D>,
     /// Facet quadrature tables of the basis and the facet basis `DGT P_k`.
-    pub facet: &'a FacetTables,
+    pub facet: &'a FacetTables<D>,
 }
 
 /// Everything [`condensed_cell`] reads about one cell.
-#[derive(Clone, Copy)]
-pub(crate) struct CellData<'a> {
+pub(crate) struct CellData<'a, const D: usize = 2, C: ReferenceCell<D> = Triangle> {
     /// The mesh (geometry of the cell).
-    pub mesh: &'a Mesh,
+    pub mesh: &'a Mesh<D, C>,
     /// Cell index `c`.
     pub index: usize,
     /// The particles, grouped by cell (those of `c` enter the kernel).
-    pub particles: &'a ParticleView<'a>,
+    pub particles: &'a ParticleView<'a, D>,
     /// The cell's [`fixed_terms`] (`n² + n n_F + n_F²`).
     pub fixed: &'a [f64],
     /// `∫_K φ_i` (`n`): the constraint row `G` when the cell weight is 1.
     pub unit_weights: &'a [f64],
-    /// `(a·n) w̄` at the facet points (`3 × n_q`, facet-major).
+    /// `(a·n) w̄` at the facet points (`C::NUM_FACETS × n_q`, facet-major).
     pub flux: &'a [f64],
     /// `∫_K ψ*` per component: the old state `R` of the conservation law.
     pub old_integrals: &'a [f64],
 }
 
 /// Scalar parameters of [`condensed_cell`] (the same for every cell of one projection).
-#[derive(Clone, Copy)]
-pub(crate) struct KernelParameters<'a> {
+pub(crate) struct KernelParameters<'a, const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// Time step `Δt`.
     pub dt: f64,
     /// Weight `w` of the state equation's cell term, `None` = 1.
-    pub cell_weight: Option<(&'a LagrangeTriangle, &'a DgField)>,
+    pub cell_weight: Option<(&'a Basis<D, C>, &'a DgField)>,
 }
 
 /// What [`condensed_cell`] writes for one cell (`n = dim P_k`, `n_F` facet dofs of the cell,
@@ -79,17 +83,17 @@ pub(crate) struct Scratch {
 /// The particle- and step-independent blocks of the local system of one cell into `out`
 /// (overwritten): `ζ ∫∇φ_i·∇φ_j + β ∮ φ_i φ_j` (`n × n`), then `−β ∮ φ_i φ̄_r` (`n × n_F`), then
 /// `β ∮ φ̄_r φ̄_s` (`n_F × n_F`). Allocates nothing.
-pub(crate) fn fixed_terms(
-    tables: &KernelTables,
-    geo: &CellGeometry<2>,
-    facets: &[FacetGeometry; 3],
+pub(crate) fn fixed_terms<const D: usize, C: LagrangeCell<D>>(
+    tables: &KernelTables<D, C>,
+    geo: &CellGeometry<D>,
+    facets: &C::FacetArray<FacetGeometry<D>>,
     (beta, zeta): (f64, f64),
     out: &mut [f64],
 ) {
     let (ct, ft) = (tables.cell, tables.facet);
     let n = tables.basis.dim();
-    let m = tables.basis.degree + 1;
-    let nfd = 3 * m;
+    let m = ft.num_facet_basis;
+    let nfd = C::NUM_FACETS * m;
     let nq = ft.num_points();
     assert_eq!(out.len(), n * n + n * nfd + nfd * nfd);
     out.iter_mut().for_each(|v| *v = 0.0);
@@ -98,19 +102,20 @@ pub(crate) fn fixed_terms(
     if zeta != 0.0 {
         for q in 0..ct.num_points() {
             let dphi = &ct.dphi[q * n..(q + 1) * n];
-            let mut grad = [[0.0; 2]; MAX_BASIS];
+            let mut grad = Vectors::<D, C>::zeroed();
+            let grad = grad.as_mut();
             for i in 0..n {
                 grad[i] = geo.push_gradient(dphi[i]);
             }
             let zw = zeta * ct.weight(q, geo);
             for i in 0..n {
                 for j in 0..n {
-                    a[i * n + j] += zw * (grad[i][0] * grad[j][0] + grad[i][1] * grad[j][1]);
+                    a[i * n + j] += zw * dot_d(grad[i], grad[j]);
                 }
             }
         }
     }
-    for (j, fg) in facets.iter().enumerate() {
+    for (j, fg) in facets.as_ref().iter().enumerate() {
         for q in 0..nq {
             let w = beta * ft.weight(q, fg);
             let phi = ft.cell_phi(j, fg, q);
@@ -141,19 +146,19 @@ pub(crate) fn fixed_terms(
 /// # Errors
 /// [`ProjectionError::EmptyCell`] for a cell without particles,
 /// [`ProjectionError::NotUnisolvent`] for a singular local block.
-pub(crate) fn condensed_cell(
-    tables: &KernelTables,
-    cell: &CellData,
-    params: &KernelParameters,
+pub(crate) fn condensed_cell<const D: usize, C: LagrangeCell<D>>(
+    tables: &KernelTables<D, C>,
+    cell: &CellData<D, C>,
+    params: &KernelParameters<D, C>,
     s: &mut Scratch,
     out: CondensedCell,
 ) -> Result<(), ProjectionError> {
     let (ct, ft, basis) = (tables.cell, tables.facet, tables.basis);
     let (mesh, c) = (cell.mesh, cell.index);
-    let k = basis.degree;
+    let k = basis.degree();
     let n = basis.dim();
-    let m = k + 1;
-    let nfd = 3 * m;
+    let m = ft.num_facet_basis;
+    let nfd = C::NUM_FACETS * m;
     let nl = n + 1;
     let nq = ft.num_points();
     let dt = params.dt;
@@ -166,8 +171,14 @@ pub(crate) fn condensed_cell(
     s.a.resize(n * n, 0.0);
     s.g.resize(n, 0.0);
     s.c.resize(nl * nfd, 0.0);
-    let mut qp = [0.0; MAX_BASIS * 2];
-    let found = particle_contributions(mesh, basis, cell.particles, c, &mut s.a, &mut qp);
+    // Q_p, `n × dim` (`dim ≤ D`): one D-vector per basis function
+    assert!(
+        cell.particles.dim <= D,
+        "more components than the dimension"
+    );
+    let mut qp = Vectors::<D, C>::zeroed();
+    let qp = qp.as_mut().as_flattened_mut();
+    let found = particle_contributions(mesh, basis, cell.particles, c, &mut s.a, qp);
     // Fewer than dim P_k particles still give a nonsingular local system: the
     // mass constraint, ζ∫∇ψ·∇ψ and the facet penalty β control the directions the
     // particles miss (as in the reference, which only rejects empty cells); a
@@ -200,7 +211,7 @@ pub(crate) fn condensed_cell(
     let crow = &mut s.c[n * nfd..];
     crow.iter_mut().for_each(|v| *v = 0.0);
     let fgs = mesh.facet_geometry(c);
-    for j in 0..3 {
+    for j in 0..C::NUM_FACETS {
         let fg = &fgs[j];
         for q in 0..nq {
             let w = ft.weight(q, fg);
@@ -218,10 +229,11 @@ pub(crate) fn condensed_cell(
     };
     let old = cell.old_integrals;
     let (a, g, cm) = (&s.a[..], &s.g[..], &s.c[..]);
-    if (n, nfd) == (3, 6) {
-        condense_local::<3, 3, 6>((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
-    } else {
-        condense_any_degree((n, nfd), a, g, cm, &qp, old, y, z, sc, sr)
+    // k = 1 at compile-time sizes (triangles, tetrahedra), any other degree at run-time sizes
+    match (D, n, nfd) {
+        (2, 3, 6) => condense_local::<3, 3, 6>((n, nfd), a, g, cm, qp, old, y, z, sc, sr),
+        (3, 4, 12) => condense_local::<4, 4, 12>((n, nfd), a, g, cm, qp, old, y, z, sc, sr),
+        _ => condense_any_degree((n, nfd), a, g, cm, qp, old, y, z, sc, sr),
     }
     .map_err(|_| singular())?;
     Ok(())
@@ -230,11 +242,11 @@ pub(crate) fn condensed_cell(
 /// The scalar weight field `wf` (basis `wb`) at quadrature point `q` of `ct` in cell `c`: from
 /// the tabulated basis values when `wf` has the basis of the tables, else by evaluation.
 #[inline]
-pub(crate) fn weight_at(
-    wb: &LagrangeTriangle,
+pub(crate) fn weight_at<const D: usize, B: CellBasis<D>>(
+    wb: &B,
     wf: &DgField,
     c: usize,
-    ct: &CellTables,
+    ct: &CellTables<D>,
     q: usize,
 ) -> f64 {
     let phi = ct.phi_at(q);
@@ -379,6 +391,9 @@ fn condense_local<const CAP: usize, const N: usize, const F: usize>(
 
 /// [`condense_local`] at run-time sizes, kept out of line so that the k = 1 cell kernel stays
 /// small (inlined into it, this copy made the density projection's assembly ≈ 10 % slower).
+/// Its work arrays hold [`LagrangeTriangle::MAX_BASIS`] entries (10: `P_k` triangles up to
+/// k = 3, the P2 tetrahedron) or, for larger systems, [`LagrangeTetrahedron::MAX_BASIS`] (20:
+/// the P3 tetrahedron).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn condense_any_degree(
@@ -393,7 +408,23 @@ fn condense_any_degree(
     sc: &mut [f64],
     sr: &mut [f64],
 ) -> Result<(), ()> {
-    condense_local::<MAX_BASIS, 0, 0>(sizes, a, g, c, q, old, y, z, sc, sr)
+    const SMALL: usize = LagrangeTriangle::MAX_BASIS;
+    const LARGE: usize = LagrangeTetrahedron::MAX_BASIS;
+    if sizes.0 <= SMALL {
+        condense_local::<SMALL, 0, 0>(sizes, a, g, c, q, old, y, z, sc, sr)
+    } else {
+        condense_local::<LARGE, 0, 0>(sizes, a, g, c, q, old, y, z, sc, sr)
+    }
+}
+
+/// `a · b` of two `D`-vectors, summed in coordinate order (in 2D `a₀b₀ + a₁b₁`).
+#[inline(always)]
+pub(crate) fn dot_d<const D: usize>(a: [f64; D], b: [f64; D]) -> f64 {
+    let mut s = a[0] * b[0];
+    for i in 1..D {
+        s += a[i] * b[i];
+    }
+    s
 }
 
 #[cfg(test)]

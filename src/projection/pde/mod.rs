@@ -14,7 +14,11 @@
 //! `Σ_K B_K − C_Kᵀ K_K⁻¹ C_K` (`C_K = [L_K; H_K]`) is SPD and factorised by sparse Cholesky
 //! whose symbolic analysis is reused; back-substitution solves the local block, whose second
 //! row is the cell's conservation law, so conservation (eq. 14) holds to round-off for any
-//! facet vector (method.md#conservation). Vector data (`dim = 2`) share one matrix and one factorisation.
+//! facet vector (method.md#conservation). Vector data (`dim = D`) share one matrix and one factorisation.
+//!
+//! Generic over the dimension `D` and the cell `C` (defaults: triangles), like the Stokes
+//! kernels: [`PdeProjection::new`] builds it on triangles; everything after the constructor
+//! is the same code for every cell.
 //!
 //! Files: `kernel.rs` (the per-cell kernels, pure functions like the Stokes kernels of
 //! `stokes::element`: the particle-independent blocks, and the local system of one cell with
@@ -31,12 +35,14 @@ mod solve;
 pub use conservation::{cell_integrals, compensated_sum};
 
 use crate::fem::{
-    CellTables, DgField, FacetTables, LagrangeInterval, LagrangeTriangle, TraceSpace,
+    CellBasis, CellTables, DgField, FacetRule, FacetTables, LagrangeCell, LagrangeInterval,
+    LagrangeTriangle, TraceSpace,
 };
 use crate::linalg::{
-    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
+    Constraints, Factorization, GatherPlan, Ordering, ReusePolicy, ScatterPlan, SolveInfo,
+    SymmetricSolver,
 };
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, Triangle};
 use crate::projection::{ParticleView, ProjectionError};
 use assemble::FixedTerms;
 use rayon::prelude::*;
@@ -53,39 +59,49 @@ pub struct PdeProjectionParams {
     pub ordering: crate::linalg::Ordering,
 }
 
-/// The advective field `a` whose normal component `a·n` is the facet flux.
-#[derive(Clone, Copy)]
-pub enum Advection<'a> {
+/// The Lagrange basis of the cell `C` (`LagrangeTriangle`, `LagrangeTetrahedron`).
+pub(crate) type Basis<const D: usize, C> = <C as LagrangeCell<D>>::Basis;
+
+/// The advective field `a` (`D` components) whose normal component `a·n` is the facet flux.
+pub enum Advection<'a, const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// A constant vector.
-    Constant([f64; 2]),
-    /// A `[DG P_m]²` cell field (e.g. the Stokes cell velocity; normal-continuous if `H(div)`).
+    Constant([f64; D]),
+    /// A `[DG P_m]^D` cell field (e.g. the Stokes cell velocity; normal-continuous if `H(div)`).
     Cell {
         /// Basis of the field.
-        basis: &'a LagrangeTriangle,
-        /// The field (2 components).
+        basis: &'a Basis<D, C>,
+        /// The field (`D` components).
         field: &'a DgField,
     },
-    /// A vector trace field (e.g. the Stokes facet velocity `ū_h`), `values[dof * 2 + comp]`.
+    /// A vector trace field (e.g. the Stokes facet velocity `ū_h`), `values[dof * D + comp]`.
     Trace {
-        /// Its (scalar) trace space.
+        /// Its (scalar, discontinuous or continuous) trace space.
         space: &'a TraceSpace,
-        /// Values, two per dof.
+        /// Values, `D` per dof.
         values: &'a [f64],
     },
 }
 
+// by hand: a derive would ask `C: Clone` (and `C::Basis: Clone`) of the type parameters
+impl<const D: usize, C: LagrangeCell<D>> Clone for Advection<'_, D, C> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<const D: usize, C: LagrangeCell<D>> Copy for Advection<'_, D, C> {}
+
 /// Inputs of one projection solve.
-pub struct PdeProjectionInput<'a> {
+pub struct PdeProjectionInput<'a, const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// Particles at their new positions, grouped by cell, and the projected property.
-    pub particles: ParticleView<'a>,
+    pub particles: ParticleView<'a, D>,
     /// Time step `Δt`.
     pub dt: f64,
     /// `∫_K ψ*` per cell and component (`num_cells × dim`): the old state of the conservation law.
     pub old_integrals: &'a [f64],
     /// Advective field.
-    pub advection: Advection<'a>,
+    pub advection: Advection<'a, D, C>,
     /// Weight `w` of the state equation's cell term (`ρ^{n+1}` for momentum), `None` = 1.
-    pub cell_weight: Option<(&'a LagrangeTriangle, &'a DgField)>,
+    pub cell_weight: Option<(&'a Basis<D, C>, &'a DgField)>,
     /// Weight `w̄` of the facet flux on this projection's trace space (`ρ̄^{n+1}`), `None` = 1.
     pub facet_weight: Option<&'a [f64]>,
     /// Dirichlet values of `ψ̄` (scalar projections only).
@@ -105,9 +121,9 @@ pub struct ProjectionTimings {
     pub back_substitute: f64,
 }
 
-/// Result of one projection.
+/// Result of one projection (`dim ≤ D` components).
 #[derive(Clone, Debug)]
-pub struct PdeProjectionOutput {
+pub struct PdeProjectionOutput<const D: usize = 2> {
     /// `ψ_h` in `[DG P_k]^dim`.
     pub field: DgField,
     /// `ψ̄_h`, component-major: `facet_values[comp * num_dofs + dof]`.
@@ -117,9 +133,9 @@ pub struct PdeProjectionOutput {
     /// Local conservation residual, seed eq. (14) (summed over components in quadrature).
     pub local_residual: f64,
     /// `Σ_{F ⊂ ∂Ω} ∫_F (a·n) w̄ ψ̄` per component (non-periodic boundary flux).
-    pub boundary_flux: [f64; 2],
+    pub boundary_flux: [f64; D],
     /// `∫_Ω w ψ_h` per component.
-    pub weighted_integral: [f64; 2],
+    pub weighted_integral: [f64; D],
     /// Cells holding fewer than `dim P_k` (but at least one) particles: still conservative,
     /// but less accurate there; `(count, first such cell)`.
     pub sparse_cells: (usize, Option<usize>),
@@ -127,22 +143,27 @@ pub struct PdeProjectionOutput {
     pub timings: ProjectionTimings,
 }
 
-/// A reusable PDE-constrained projection for one mesh and degree: tables, trace space,
-/// scatter plan and the symbolic Cholesky analysis are built once.
-pub struct PdeProjection {
+/// A reusable PDE-constrained projection for one mesh (dimension `D`, cells `C`) and degree:
+/// tables, trace space, scatter plan and the symbolic Cholesky analysis are built once.
+pub struct PdeProjection<const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// Parameters.
     pub params: PdeProjectionParams,
     /// Cell basis `P_k`.
-    pub basis: LagrangeTriangle,
+    pub basis: Basis<D, C>,
     /// The facet space `DGT P_k`.
     pub trace: TraceSpace,
-    cell_tables: CellTables,
-    facet_tables: FacetTables,
+    cell_tables: CellTables<D>,
+    facet_tables: FacetTables<D>,
+    /// The facet Lagrange basis of a given degree at the facet rule's points, in the facet's
+    /// canonical vertex order (`[q * m + r]`): how [`Advection::Trace`] is evaluated.
+    facet_basis: fn(usize, &FacetRule<D>) -> Vec<f64>,
+    /// `(degree, facet_basis(degree, rule))` of the last [`Advection::Trace`] field.
+    trace_phi: Option<(usize, Vec<f64>)>,
     plan: ScatterPlan,
     /// The unconstrained matrix assembly as a parallel gather.
     gather: GatherPlan,
     solver: SymmetricSolver,
-    /// Flux `(a·n) w̄` at facet points: `[(c * 3 + j) * nq + q]`.
+    /// Flux `(a·n) w̄` at facet points: `[(c * C::NUM_FACETS + j) * nq + q]`.
     flux: Vec<f64>,
     condensed: Vec<f64>,
     condensed_rhs: Vec<f64>,
@@ -162,26 +183,75 @@ pub struct PdeProjection {
 }
 
 impl PdeProjection {
-    /// Builds the projection for `DG P_k` on `mesh`.
+    /// Builds the projection for `DG P_k` on the triangle mesh `mesh`.
+    ///
+    /// # Errors
+    /// A failed symbolic analysis of the condensed matrix.
     pub fn new(
         mesh: &Mesh,
         k: usize,
         params: PdeProjectionParams,
     ) -> Result<Self, ProjectionError> {
         let basis = LagrangeTriangle::new(k);
-        let facet_basis = LagrangeInterval { degree: k };
-        let cell_tables = CellTables::new(&basis, 3 * k);
-        let facet_tables = FacetTables::new(&basis, facet_basis, 3 * k + 1);
+        let facet_tables = FacetTables::new(&basis, LagrangeInterval { degree: k }, 3 * k + 1);
         let trace = TraceSpace::discontinuous(mesh, k);
+        Self::from_parts(mesh, basis, facet_tables, trace, interval_basis, params)
+    }
+}
+
+/// [`LagrangeInterval`] of `degree` at the points of `rule` (`[q * m + r]`).
+fn interval_basis(degree: usize, rule: &FacetRule<2>) -> Vec<f64> {
+    let basis = LagrangeInterval { degree };
+    let m = basis.dim();
+    let mut out = vec![0.0; rule.num_points() * m];
+    for (q, phi) in out.chunks_exact_mut(m).enumerate() {
+        basis.eval_into(rule.point(q), phi);
+    }
+    out
+}
+
+impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
+    /// The projection from its cell basis, facet tables (degree `3k + 1`, facet basis `P_k`),
+    /// trace space `DGT P_k` and facet-basis evaluation: the cell tables (degree `3k`), the
+    /// scatter plan, the symbolic analysis and `∫_K φ_i`.
+    fn from_parts(
+        mesh: &Mesh<D, C>,
+        basis: Basis<D, C>,
+        facet_tables: FacetTables<D>,
+        trace: TraceSpace,
+        facet_basis: fn(usize, &FacetRule<D>) -> Vec<f64>,
+        params: PdeProjectionParams,
+    ) -> Result<Self, ProjectionError> {
+        let k = basis.degree();
+        let cell_tables = CellTables::new(&basis, 3 * k);
         let nfd = trace.dofs_per_cell;
+        let m = facet_tables.num_facet_basis;
+        // the kernels address the facet dofs of a cell as `j m + r` (node `r` of local facet
+        // `j` in the facet's canonical order, that of the facet tables)
+        assert_eq!(nfd, C::NUM_FACETS * m, "trace space of another degree");
+        assert_eq!(trace.nodes_per_facet(), m, "trace space of another degree");
+        for c in 0..mesh.num_cells() {
+            for (at, &node) in trace.cell_facet_nodes(c).iter().enumerate() {
+                assert_eq!(
+                    node as usize, at,
+                    "DGT facet nodes out of the canonical order"
+                );
+            }
+        }
         let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
-        let solver = SymmetricSolver::analyse_with(
-            &plan,
-            Factorization::Cholesky,
-            params.ordering,
-            &mesh.cell_centroids(),
-        )
-        .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        // the geometric nested dissection reads planar cell points; on other meshes the
+        // graph dissection of METIS
+        let (ordering, points): (Ordering, Vec<[f64; 2]>) = match (D, params.ordering) {
+            (2, o) => (
+                o,
+                mesh.cell_centroids().iter().map(|p| [p[0], p[1]]).collect(),
+            ),
+            (_, Ordering::NestedDissection) => (Ordering::Metis, Vec::new()),
+            (_, o) => (o, Vec::new()),
+        };
+        let solver =
+            SymmetricSolver::analyse_with(&plan, Factorization::Cholesky, ordering, &points)
+                .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
         let n = basis.dim();
         let mut unit_weights = vec![0.0; nc * n];
@@ -203,7 +273,7 @@ impl PdeProjection {
             fixed: FixedTerms::default(),
             gather: plan.gather_plan(None),
             params,
-            flux: vec![0.0; nc * 3 * facet_tables.num_points()],
+            flux: vec![0.0; nc * C::NUM_FACETS * facet_tables.num_points()],
             condensed: vec![0.0; nc * nfd * nfd],
             condensed_rhs: Vec::new(),
             back_y: vec![0.0; nc * (n + 1) * nfd],
@@ -216,6 +286,8 @@ impl PdeProjection {
             trace,
             cell_tables,
             facet_tables,
+            facet_basis,
+            trace_phi: None,
             plan,
             solver,
         })
@@ -223,7 +295,7 @@ impl PdeProjection {
 
     /// Polynomial degree `k`.
     pub fn degree(&self) -> usize {
-        self.basis.degree
+        self.basis.degree()
     }
 
     /// Reuse earlier factorisations of the condensed matrix as preconditioner (`Some`), or
@@ -266,9 +338,9 @@ impl PdeProjection {
     /// A cell with too few or degenerate particles, or a failed global factorisation.
     pub fn project(
         &mut self,
-        mesh: &Mesh,
-        input: &PdeProjectionInput,
-    ) -> Result<PdeProjectionOutput, ProjectionError> {
+        mesh: &Mesh<D, C>,
+        input: &PdeProjectionInput<D, C>,
+    ) -> Result<PdeProjectionOutput<D>, ProjectionError> {
         let assembled = self.assemble(mesh, input)?;
         self.solve_assembled(mesh, input, assembled)
     }

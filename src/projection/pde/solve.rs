@@ -4,29 +4,28 @@
 
 use super::assemble::Assembled;
 use super::{PdeProjection, PdeProjectionInput, PdeProjectionOutput, ProjectionTimings};
-use crate::fem::{dim_pk, DgField, MAX_BASIS};
+use crate::fem::{CellBasis, DgField, LagrangeCell};
 use crate::linalg::SolveInfo;
 use crate::mesh::Mesh;
 use crate::projection::ProjectionError;
 use rayon::prelude::*;
 use std::time::Instant;
 
-impl PdeProjection {
+impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
     /// The second half of [`PdeProjection::project`]: factorisation and solve of the global
     /// system, back substitution and the conservation check.
     pub(super) fn solve_assembled(
         &mut self,
-        mesh: &Mesh,
-        input: &PdeProjectionInput,
+        mesh: &Mesh<D, C>,
+        input: &PdeProjectionInput<D, C>,
         Assembled {
             mut rhs,
             seconds: t_assemble,
         }: Assembled,
-    ) -> Result<PdeProjectionOutput, ProjectionError> {
+    ) -> Result<PdeProjectionOutput<D>, ProjectionError> {
         let dim = input.particles.dim;
-        let k = self.degree();
-        let n = dim_pk(k);
-        let nfd = 3 * (k + 1);
+        let n = self.basis.dim();
+        let nfd = self.cell_facet_dofs();
         let nl = n + 1;
         let nc = mesh.num_cells();
         let nd = self.trace.num_dofs;
@@ -57,7 +56,7 @@ impl PdeProjection {
         let facet_values = rhs;
         let t3 = Instant::now();
         // back-substitution: [ψ; λ] = z − Y ψ̄_K
-        let mut field = DgField::zeros(nc, k, dim);
+        let mut field = DgField::zeros_for(nc, &self.basis, dim);
         let mut multiplier = vec![0.0; nc * dim];
         let trace = &self.trace;
         let (by, bz) = (&self.back_y, &self.back_z);
@@ -70,20 +69,20 @@ impl PdeProjection {
                 let dofs = trace.cell_dofs(c);
                 let y = &by[c * nl * nfd..(c + 1) * nl * nfd];
                 let z = &bz[c * nl * dim..(c + 1) * nl * dim];
-                let mut x = [0.0; MAX_BASIS + 1];
                 for comp in 0..dim {
                     let fv = |col: usize| facet_values[comp * nd + dofs[col] as usize];
-                    for i in 0..nl {
+                    // row i of z − Y ψ̄_K: ψ_i for i < n, λ for i = n
+                    let row = |i: usize| {
                         let mut val = z[i * dim + comp];
                         for col in 0..nfd {
                             val -= y[i * nfd + col] * fv(col);
                         }
-                        x[i] = val;
-                    }
+                        val
+                    };
                     for i in 0..n {
-                        out[i * dim + comp] = x[i];
+                        out[i * dim + comp] = row(i);
                     }
-                    lam[comp] = x[n];
+                    lam[comp] = row(n);
                 }
             });
         if let Some(c) = field.first_non_finite_cell() {
