@@ -17,8 +17,8 @@
 //! facet vector (method.md#conservation). Vector data (`dim = D`) share one matrix and one factorisation.
 //!
 //! Generic over the dimension `D` and the cell `C` (defaults: triangles), like the Stokes
-//! kernels: [`PdeProjection::new`] builds it on triangles; everything after the constructor
-//! is the same code for every cell.
+//! kernels: [`PdeProjection::new`] builds it on triangles, [`PdeProjection::new_tetrahedron`]
+//! on tetrahedra; everything after the constructor is the same code.
 //!
 //! Files: `kernel.rs` (the per-cell kernels, pure functions like the Stokes kernels of
 //! `stokes::element`: the particle-independent blocks, and the local system of one cell with
@@ -36,13 +36,13 @@ pub use conservation::{cell_integrals, compensated_sum};
 
 use crate::fem::{
     CellBasis, CellTables, DgField, FacetRule, FacetTables, LagrangeCell, LagrangeInterval,
-    LagrangeTriangle, TraceSpace,
+    LagrangeTetrahedron, LagrangeTriangle, TraceSpace,
 };
 use crate::linalg::{
     Constraints, Factorization, GatherPlan, Ordering, ReusePolicy, ScatterPlan, SolveInfo,
     SymmetricSolver,
 };
-use crate::mesh::{Mesh, Triangle};
+use crate::mesh::{Mesh, Tetrahedron, Triangle};
 use crate::projection::{ParticleView, ProjectionError};
 use assemble::FixedTerms;
 use rayon::prelude::*;
@@ -199,9 +199,39 @@ impl PdeProjection {
     }
 }
 
+impl PdeProjection<3, Tetrahedron> {
+    /// Builds the projection for `DG P_k` on the tetrahedral mesh `mesh` (facet basis: `P_k`
+    /// on the triangle facets, in their canonical vertex order).
+    ///
+    /// # Errors
+    /// A failed symbolic analysis of the condensed matrix.
+    pub fn new_tetrahedron(
+        mesh: &Mesh<3, Tetrahedron>,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<Self, ProjectionError> {
+        let basis = LagrangeTetrahedron::new(k);
+        let facet_tables =
+            FacetTables::<3>::new_tetrahedron(&basis, &LagrangeTriangle::new(k), 3 * k + 1);
+        let trace = TraceSpace::discontinuous(mesh, k);
+        Self::from_parts(mesh, basis, facet_tables, trace, triangle_basis, params)
+    }
+}
+
 /// [`LagrangeInterval`] of `degree` at the points of `rule` (`[q * m + r]`).
 fn interval_basis(degree: usize, rule: &FacetRule<2>) -> Vec<f64> {
     let basis = LagrangeInterval { degree };
+    let m = basis.dim();
+    let mut out = vec![0.0; rule.num_points() * m];
+    for (q, phi) in out.chunks_exact_mut(m).enumerate() {
+        basis.eval_into(rule.point(q), phi);
+    }
+    out
+}
+
+/// [`LagrangeTriangle`] of `degree` at the points `(s, t)` of `rule` (`[q * m + r]`).
+fn triangle_basis(degree: usize, rule: &FacetRule<3>) -> Vec<f64> {
+    let basis = LagrangeTriangle::new(degree);
     let m = basis.dim();
     let mut out = vec![0.0; rule.num_points() * m];
     for (q, phi) in out.chunks_exact_mut(m).enumerate() {
