@@ -558,4 +558,169 @@ mod tests {
             ));
         }
     }
+
+    /// The 3D twin of [`condensed_cell_keeps_the_conservation_row`] on one tetrahedron of a
+    /// periodic box, k = 1, 2, 3 (k = 1: the compile-time-size path; k = 3: 20 basis
+    /// functions, the large work arrays): symmetric condensed matrix, and the conservation row
+    /// `G·ψ + Δt H ψ̄ = ∫ψ*` of the back substitution for an arbitrary facet vector.
+    #[test]
+    fn condensed_cell_keeps_the_conservation_row_on_tetrahedra() {
+        use crate::fem::LagrangeTetrahedron;
+        use crate::mesh::{cuboid, Tetrahedron};
+        let mesh = cuboid([[0.0; 3], [1.0, 0.8, 1.2]], [2, 2, 2], [true; 3]).expect("mesh");
+        let mut particles = seed::random_per_cell(&mesh, 40, 5);
+        let id = particles.add_property(1);
+        let (x, _, psi) = particles.split_property_mut(id);
+        for (p, v) in psi.iter_mut().enumerate() {
+            *v = 1.0 + x[p][0] - 0.5 * x[p][1] * x[p][2];
+        }
+        let view = ParticleView {
+            x: &particles.x,
+            offsets: particles.offsets(),
+            order: particles.order(),
+            values: particles.property(id),
+            dim: 1,
+        };
+        let (c, dt, old) = (5, 0.1, [0.7]);
+        for k in 1..=3 {
+            let basis = LagrangeTetrahedron::new(k);
+            let ct = CellTables::new(&basis, 3 * k);
+            let ft =
+                FacetTables::<3>::new_tetrahedron(&basis, &LagrangeTriangle::new(k), 3 * k + 1);
+            let tables: KernelTables<3, Tetrahedron> = KernelTables {
+                basis: &basis,
+                cell: &ct,
+                facet: &ft,
+            };
+            let (n, m, nq) = (basis.dim(), ft.num_facet_basis, ft.num_points());
+            let nfd = 4 * m;
+            let (geo, facets) = (mesh.cell_geometry(c), mesh.facet_geometry(c));
+            let mut fixed = vec![f64::NAN; n * n + n * nfd + nfd * nfd];
+            fixed_terms(&tables, geo, facets, (1e-6, 0.5), &mut fixed);
+            let mut unit = vec![0.0; n];
+            for q in 0..ct.num_points() {
+                for i in 0..n {
+                    unit[i] += ct.weight(q, geo) * ct.phi_at(q)[i];
+                }
+            }
+            // a·n of a = (1, 0.5, −0.25)
+            let mut flux = vec![0.0; 4 * nq];
+            for (j, fg) in facets.iter().enumerate() {
+                for q in 0..nq {
+                    flux[j * nq + q] = dot_d([1.0, 0.5, -0.25], fg.normal);
+                }
+            }
+            let cell = CellData {
+                mesh: &mesh,
+                index: c,
+                particles: &view,
+                fixed: &fixed,
+                unit_weights: &unit,
+                flux: &flux,
+                old_integrals: &old,
+            };
+            let params = KernelParameters {
+                dt,
+                cell_weight: None,
+            };
+            let mut sc = vec![f64::NAN; nfd * nfd];
+            let mut sr = vec![f64::NAN; nfd];
+            let mut y = vec![f64::NAN; (n + 1) * nfd];
+            let mut z = vec![f64::NAN; n + 1];
+            let out = CondensedCell {
+                matrix: &mut sc,
+                rhs: &mut sr,
+                y: &mut y,
+                z: &mut z,
+            };
+            let mut scratch = Scratch::default();
+            condensed_cell(&tables, &cell, &params, &mut scratch, out).expect("kernel");
+            let scale = sc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            for r in 0..nfd {
+                for s in 0..nfd {
+                    let d = (sc[r * nfd + s] - sc[s * nfd + r]).abs();
+                    assert!(d <= 1e-12 * scale, "k {k}: asymmetry {d:e}");
+                }
+            }
+            let facet: Vec<f64> = (0..nfd).map(|r| (0.37 * r as f64).sin()).collect();
+            let mut row = 0.0;
+            for i in 0..n {
+                let mut v = z[i];
+                for col in 0..nfd {
+                    v -= y[i * nfd + col] * facet[col];
+                }
+                row += unit[i] * v;
+            }
+            for (j, fg) in facets.iter().enumerate() {
+                for q in 0..nq {
+                    let fphi = ft.facet_phi(q);
+                    for r in 0..m {
+                        row +=
+                            dt * ft.weight(q, fg) * flux[j * nq + q] * fphi[r] * facet[j * m + r];
+                    }
+                }
+            }
+            assert!((row - old[0]).abs() <= 1e-12, "k {k}: {row} vs {}", old[0]);
+        }
+    }
+
+    /// The k = 1 condensation at compile-time sizes (triangles: `(3, 6)`, tetrahedra:
+    /// `(4, 12)`) is the run-time-size one, bit for bit.
+    #[test]
+    fn linear_condensation_equals_runtime_size_condensation() {
+        fn check<const N: usize, const F: usize>() {
+            let (n, f) = (N, F);
+            // an SPD A (diagonally dominant), a constraint column, C, right sides for dim = 2
+            let a: Vec<f64> = (0..n * n)
+                .map(|e| {
+                    let (i, j) = (e / n, e % n);
+                    if i == j {
+                        4.0 + i as f64
+                    } else {
+                        0.3 / (1.0 + (i + j) as f64)
+                    }
+                })
+                .collect();
+            let g: Vec<f64> = (0..n).map(|i| 0.1 + 0.05 * i as f64).collect();
+            let c: Vec<f64> = (0..(n + 1) * f).map(|e| (0.71 * e as f64).cos()).collect();
+            let q: Vec<f64> = (0..2 * n).map(|e| (1.3 * e as f64).sin()).collect();
+            let old = [0.2, -0.4];
+            let run = |fast: bool| {
+                let (mut y, mut z) = (vec![0.0; (n + 1) * f], vec![0.0; (n + 1) * 2]);
+                let (mut sc, mut sr) = (vec![1.0; f * f], vec![0.0; f * 2]);
+                if fast {
+                    condense_local::<N, N, F>(
+                        (n, f),
+                        &a,
+                        &g,
+                        &c,
+                        &q,
+                        &old,
+                        &mut y,
+                        &mut z,
+                        &mut sc,
+                        &mut sr,
+                    )
+                } else {
+                    condense_any_degree(
+                        (n, f),
+                        &a,
+                        &g,
+                        &c,
+                        &q,
+                        &old,
+                        &mut y,
+                        &mut z,
+                        &mut sc,
+                        &mut sr,
+                    )
+                }
+                .expect("nonsingular");
+                [y, z, sc, sr].map(|v| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>())
+            };
+            assert_eq!(run(true), run(false));
+        }
+        check::<3, 6>();
+        check::<4, 12>();
+    }
 }

@@ -375,3 +375,144 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
         self.solve_assembled(mesh, input, assembled)
     }
 }
+
+#[cfg(test)]
+mod tests_3d {
+    //! The projection on tetrahedra: the advection variants agree, vector data are the scalar
+    //! projections of their components.
+    use super::*;
+    use crate::mesh::{cuboid, with_permuted_cells};
+    use crate::particles::seed;
+
+    /// A linear advective field.
+    fn velocity(x: [f64; 3]) -> [f64; 3] {
+        [1.0 + 0.3 * x[1], -0.5 + 0.2 * x[2], 0.4 * x[0]]
+    }
+
+    /// On a closed box whose cells are renumbered so that the facets are seen in all six
+    /// orientations: the flux of a linear field given as a `DGT P_2` trace (evaluated with the
+    /// facet's `LagrangeTriangle` in its canonical vertex order) or as a `DG P_1` cell field is
+    /// the same, and so is the projection; with `dim = 3` every component is the scalar
+    /// projection of that component; eq. (14) holds to round-off.
+    #[test]
+    fn trace_and_cell_advection_agree_on_tetrahedra() {
+        let mesh = with_permuted_cells(
+            &cuboid([[0.0; 3], [1.0, 0.8, 1.2]], [2, 2, 3], [false; 3]).expect("mesh"),
+        );
+        let k = 1;
+        let params = PdeProjectionParams {
+            beta: 1e-6,
+            zeta: 0.0,
+            ordering: Ordering::default(),
+        };
+        let mut proj = PdeProjection::new_tetrahedron(&mesh, k, params).expect("projection");
+        let mut particles = seed::random_per_cell(&mesh, 30, 9);
+        let id = particles.add_property(3);
+        let (x, _, v) = particles.split_property_mut(id);
+        for p in 0..x.len() {
+            let [a, b, c] = x[p];
+            v[3 * p] = (3.0 * a).sin() * b + c;
+            v[3 * p + 1] = 1.0 - a * c;
+            v[3 * p + 2] = b * b;
+        }
+        let scalar: Vec<Vec<f64>> = (0..3)
+            .map(|comp| {
+                particles
+                    .property(id)
+                    .iter()
+                    .skip(comp)
+                    .step_by(3)
+                    .copied()
+                    .collect()
+            })
+            .collect();
+        let old: Vec<f64> = (0..mesh.num_cells() * 3)
+            .map(|i| 0.01 * (i as f64).cos())
+            .collect();
+        // the cell field and the trace field of the same linear velocity
+        let cell_basis = LagrangeTetrahedron::new(1);
+        let field = DgField::interpolate(&mesh, &cell_basis, 3, |x, o| {
+            o.copy_from_slice(&velocity(x))
+        });
+        let space = TraceSpace::discontinuous(&mesh, 2);
+        let nodes = LagrangeTriangle::new(2).nodes;
+        let mut values = vec![0.0; 3 * space.num_dofs];
+        for (f, facet) in mesh.facets.iter().enumerate() {
+            let v = facet.vertices.map(|w| mesh.vertices[w as usize]);
+            for (r, &d) in space.facet_dofs(f).iter().enumerate() {
+                let [s, t] = nodes[r];
+                let x = std::array::from_fn(|a| {
+                    v[0][a] + s * (v[1][a] - v[0][a]) + t * (v[2][a] - v[0][a])
+                });
+                values[3 * d as usize..3 * d as usize + 3].copy_from_slice(&velocity(x));
+            }
+        }
+        let advections = [
+            Advection::Cell {
+                basis: &cell_basis,
+                field: &field,
+            },
+            Advection::Trace {
+                space: &space,
+                values: &values,
+            },
+        ];
+        let mut project = |values: &[f64], old: &[f64], advection: Advection<3, Tetrahedron>| {
+            let dim = old.len() / mesh.num_cells();
+            let out = proj
+                .project(
+                    &mesh,
+                    &PdeProjectionInput {
+                        particles: ParticleView {
+                            x: &particles.x,
+                            offsets: particles.offsets(),
+                            order: particles.order(),
+                            values,
+                            dim,
+                        },
+                        dt: 0.05,
+                        old_integrals: old,
+                        advection,
+                        cell_weight: None,
+                        facet_weight: None,
+                        dirichlet: None,
+                    },
+                )
+                .expect("projection");
+            assert!(
+                out.local_residual <= 1e-12,
+                "residual {:e}",
+                out.local_residual
+            );
+            (out, proj.flux.clone())
+        };
+        let (cell_out, cell_flux) = project(particles.property(id), &old, advections[0]);
+        let (trace_out, trace_flux) = project(particles.property(id), &old, advections[1]);
+        let max_diff = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        };
+        assert!(max_diff(&cell_flux, &trace_flux) <= 1e-14);
+        assert!(cell_flux.iter().any(|v| v.abs() > 0.1));
+        assert!(max_diff(&cell_out.field.values, &trace_out.field.values) <= 1e-10);
+        for (comp, values) in scalar.iter().enumerate() {
+            let old_comp: Vec<f64> = old.iter().skip(comp).step_by(3).copied().collect();
+            let (one, _) = project(values, &old_comp, advections[1]);
+            let of_vector: Vec<f64> = trace_out
+                .field
+                .values
+                .iter()
+                .skip(comp)
+                .step_by(3)
+                .copied()
+                .collect();
+            assert!(
+                max_diff(&one.field.values, &of_vector) <= 1e-12,
+                "component {comp}"
+            );
+            let d = (one.weighted_integral[0] - trace_out.weighted_integral[comp]).abs();
+            assert!(d <= 1e-14, "component {comp}: {d:e}");
+        }
+    }
+}
