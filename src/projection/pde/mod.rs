@@ -54,7 +54,8 @@ pub struct PdeProjectionParams {
     pub beta: f64,
     /// `H¹`-seminorm smoothing `ζ` (0 for smooth data, ~20 for density jumps).
     pub zeta: f64,
-    /// Fill-reducing ordering of the global facet system.
+    /// Fill-reducing ordering of the global facet system (off triangle meshes the geometric
+    /// nested dissection, which reads planar cell points, is replaced by METIS).
     #[serde(default)]
     pub ordering: crate::linalg::Ordering,
 }
