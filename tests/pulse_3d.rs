@@ -130,7 +130,9 @@ fn run(k: usize, n: usize, lattice: usize, steps: usize, t_end: f64) -> Run {
 }
 
 /// Three refinements `n, 2n, 4n` of degree `k` (lattice `c n` points per direction, `Δt ∝ h`):
-/// conservation at round-off at every level, the last rate within 0.15 of `k + 1`.
+/// conservation at round-off at every level, the last rate within 0.15 of `k + 1`. With
+/// `a Δt` a whole number of lattice spacings (`t_end / steps0 = m / (c n)`), the periodic
+/// lattice moves onto itself every step, so no cell runs short of particles.
 fn study(k: usize, n0: usize, c: usize, steps0: usize, t_end: f64) {
     let mut prev: Option<f64> = None;
     for level in 0..3 {
@@ -171,12 +173,23 @@ fn study(k: usize, n0: usize, c: usize, steps0: usize, t_end: f64) {
     }
 }
 
+/// k = 1 on 4³, 8³, 16³ cubes to `t = 1` (4, 8, 16 steps; ≈ 16 s in release on two cores).
 #[test]
 fn translating_pulse_on_tetrahedra_k1() {
-    study(1, 4, 4, 1, 0.25);
+    study(1, 4, 4, 4, 1.0);
 }
 
+/// k = 2 on 3³, 6³, 12³ cubes to `t = 4/15` (1, 2, 4 steps; ≈ 30 s: the 3D factorisations
+/// dominate, and the stale factor does not precondition these steps well enough).
 #[test]
 fn translating_pulse_on_tetrahedra_k2() {
     study(2, 3, 5, 1, 4.0 / 15.0);
+}
+
+/// k = 2 to `t = 1` (5, 10, 20 steps; ≈ 2.5 min in release on two cores):
+/// `cargo test --release --test pulse_3d -- --ignored`.
+#[test]
+#[ignore]
+fn translating_pulse_on_tetrahedra_k2_to_t_1() {
+    study(2, 3, 5, 5, 1.0);
 }
