@@ -39,8 +39,7 @@ use crate::fem::{
     LagrangeTetrahedron, LagrangeTriangle, TraceSpace,
 };
 use crate::linalg::{
-    Constraints, Factorization, GatherPlan, Ordering, ReusePolicy, ScatterPlan, SolveInfo,
-    SymmetricSolver,
+    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
 };
 use crate::mesh::{Mesh, Tetrahedron, Triangle};
 use crate::projection::{ParticleView, ProjectionError};
@@ -54,8 +53,7 @@ pub struct PdeProjectionParams {
     pub beta: f64,
     /// `H¹`-seminorm smoothing `ζ` (0 for smooth data, ~20 for density jumps).
     pub zeta: f64,
-    /// Fill-reducing ordering of the global facet system (off triangle meshes the geometric
-    /// nested dissection, which reads planar cell points, is replaced by METIS).
+    /// Fill-reducing ordering of the global facet system.
     #[serde(default)]
     pub ordering: crate::linalg::Ordering,
 }
@@ -270,19 +268,13 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
             }
         }
         let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
-        // the geometric nested dissection reads planar cell points; on other meshes the
-        // graph dissection of METIS
-        let (ordering, points): (Ordering, Vec<[f64; 2]>) = match (D, params.ordering) {
-            (2, o) => (
-                o,
-                mesh.cell_centroids().iter().map(|p| [p[0], p[1]]).collect(),
-            ),
-            (_, Ordering::NestedDissection) => (Ordering::Metis, Vec::new()),
-            (_, o) => (o, Vec::new()),
-        };
-        let solver =
-            SymmetricSolver::analyse_with(&plan, Factorization::Cholesky, ordering, &points)
-                .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+        let solver = SymmetricSolver::analyse_with(
+            &plan,
+            Factorization::Cholesky,
+            params.ordering,
+            &mesh.cell_centroids(),
+        )
+        .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
         let n = basis.dim();
         let mut unit_weights = vec![0.0; nc * n];
