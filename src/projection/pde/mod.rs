@@ -396,7 +396,7 @@ mod tests_3d {
         let params = PdeProjectionParams {
             beta: 1e-6,
             zeta: 0.0,
-            ordering: Ordering::default(),
+            ordering: crate::linalg::Ordering::default(),
         };
         let mut proj = PdeProjection::new_tetrahedron(&mesh, k, params).expect("projection");
         let mut particles = seed::random_per_cell(&mesh, 30, 9);
