@@ -5,7 +5,9 @@
 Each test builds its run folder in a temporary directory: fields.pvd + fields/*.vtu (a DG-like
 triangle mesh with density, velocity and pressure), particles.pvd + particles/*.vtu (density
 and velocity only, as pmflow writes them), diagnostics.csv (the two-phase columns) and
-case.toml. The scripts run as subprocesses with this interpreter, GL probe included.
+case.toml. The 3D run folder (make_run_3d) holds a tetrahedral box instead, with the arrays
+and files laid out the same way. The scripts run as subprocesses with this interpreter, GL probe
+included.
 """
 
 from __future__ import annotations
@@ -104,6 +106,90 @@ def make_run(root: Path, rows: int = 20, mass_rel_change: float = 0.0) -> Path:
     return out
 
 
+DOMAIN_3D = (1.0, 1.0, 2.0)  # [0,1] x [0,1] x [0,2]
+CELLS_3D = (6, 6, 12)  # cubes per axis, 6 tetrahedra each; ny even: y = 1/2 runs along faces
+# The six tetrahedra of a unit cube around its main diagonal 0 -> 7 (corner k at the bits of
+# k: x = k & 1, y = k & 2, z = k & 4), the split of `cuboid` in src/mesh/structured.rs.
+RAMP_3D = 0.1
+KUHN = [(0, 1, 3, 7), (0, 1, 5, 7), (0, 2, 3, 7), (0, 2, 6, 7), (0, 4, 5, 7), (0, 4, 6, 7)]
+
+
+def interface_3d(x, y, t):
+    """Height of the synthetic interface: heavy fluid above it, a wave growing with t."""
+    return DOMAIN_3D[2] / 2 + (0.1 + 0.25 * t) * np.cos(2 * np.pi * x) * np.cos(2 * np.pi * y)
+
+
+def density_3d(x, y, z, t):
+    """1 below the interface, 3 above, a linear ramp over RAMP_3D on either side."""
+    return 2.0 + np.clip((z - interface_3d(x, y, t)) / RAMP_3D, -1.0, 1.0)
+
+
+def write_vtu(grid, path: Path) -> None:
+    """`grid` as pmflow writes .vtu files (src/io/vtu.rs): raw appended arrays, UInt64
+    headers, no compression."""
+    import vtk
+
+    w = vtk.vtkXMLUnstructuredGridWriter()
+    w.SetFileName(str(path))
+    w.SetInputData(grid)
+    w.SetDataModeToAppended()
+    w.EncodeAppendedDataOff()
+    w.SetHeaderTypeToUInt64()
+    w.SetCompressorTypeToNone()
+    if w.Write() != 1:
+        raise RuntimeError(f"cannot write {path}")
+
+
+def make_run_3d(root: Path) -> Path:
+    """A 3D output folder: a box of CELLS_3D cubes split into tetrahedra with their own
+    vertices (DG, as pmflow writes its fields), density 3 above interface_3d and 1 below,
+    3-component velocity, pressure; 3D particles; case.toml with a 3D domain."""
+    import pyvista as pv
+
+    out = root / "run3d"
+    (out / "fields").mkdir(parents=True)
+    (out / "particles").mkdir()
+    (lx, ly, lz), (nx, ny, nz) = DOMAIN_3D, CELLS_3D
+    corner = np.array([[k & 1, (k >> 1) & 1, (k >> 2) & 1] for k in range(8)], dtype=float)
+    points = []
+    for k in range(nz):
+        for j in range(ny):
+            for i in range(nx):
+                cube = (corner + [i, j, k]) * [lx / nx, ly / ny, lz / nz]
+                for tet in KUHN:
+                    points.extend(cube[list(tet)])
+    points = np.array(points)
+    n = len(points) // 4
+    cells = np.column_stack([np.full(n, 4), np.arange(4 * n).reshape(n, 4)]).ravel()
+    mesh = pv.UnstructuredGrid(cells, np.full(n, pv.CellType.TETRA), points)
+    rng = np.random.default_rng(1)
+    ppos = rng.uniform(0, 1, (3000, 3)) * DOMAIN_3D
+    field_files, particle_files = [], []
+    x, y, z = points.T
+    for k, t in enumerate(TIMES):
+        mesh.point_data["density"] = density_3d(x, y, z, t)
+        mesh.point_data["velocity"] = np.zeros((len(points), 3))
+        mesh.point_data["pressure"] = (lz - z) * (1 + k)
+        name = f"fields/fields_{k * 50:06d}.vtu"
+        write_vtu(mesh, out / name)
+        field_files.append(name)
+        cloud = pv.PolyData(ppos).cast_to_unstructured_grid()
+        cloud.point_data["density"] = density_3d(*ppos.T, t)
+        cloud.point_data["velocity"] = np.zeros((len(ppos), 3))
+        name = f"particles/particles_{k * 50:06d}.vtu"
+        write_vtu(cloud, out / name)
+        particle_files.append(name)
+    write_pvd(out / "fields.pvd", field_files)
+    write_pvd(out / "particles.pvd", particle_files)
+    (out / "case.toml").write_text(
+        'name = "synthetic_3d"\nmodel = "two_phase"\n\n[mesh]\n'
+        f"domain = [[0.0, 0.0, 0.0], [{lx}, {ly}, {lz}]]\ncells = [{nx}, {ny}, {nz}]\n\n"
+        "[fluid]\nrho_light = 1.0\nrho_heavy = 3.0\ngravity = [0.0, 0.0, -1.0]\n")
+    lines = [HEADER] + [csv_row(s, s * 0.05) for s in range(1, 21)]
+    (out / "diagnostics.csv").write_text("\n".join(lines) + "\n")
+    return out
+
+
 def figure_texts(fig) -> list[str]:
     import matplotlib.text
 
@@ -161,6 +247,106 @@ class RenderDensity(RunFolder):
             self.assertEqual(r.returncode, 2, r.stderr)
             self.assertEqual(len(r.stderr.strip().splitlines()), 1, r.stderr)
             self.assertIn("--clim", r.stderr)
+
+
+def saturated_fraction(path: Path) -> float:
+    """Share of the pixels of a PNG that are clearly coloured (not white, grey or black)."""
+    from PIL import Image
+
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    return float((img.max(axis=2) - img.min(axis=2) > 60).mean())
+
+
+class RenderDensity3D(unittest.TestCase):
+    SIZE, MONTAGE_SIZE = "400x500", "900x500"
+
+    def setUp(self):
+        self._tmp = tempfile.TemporaryDirectory(prefix="pmflow_post_test_3d_")
+        self.addCleanup(self._tmp.cleanup)
+        self.out = make_run_3d(Path(self._tmp.name))
+
+    def render(self, *args):
+        return run("render_density.py", self.out, "--size", self.SIZE, "--montage-size",
+                   self.MONTAGE_SIZE, *args)
+
+    def check_png(self, size: str, files, density: bool):
+        c = run("check_png.py", "--size", size, *(["--density"] if density else []), *files)
+        self.assertEqual(c.returncode, 0, c.stdout + c.stderr)
+
+    def test_isosurface_and_slice_per_snapshot_and_montages(self):
+        r = self.render("--gif")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        png = self.out / "png"
+        tags = [f"{k * 50:06d}" for k in range(len(TIMES))]
+        iso = [png / f"density_iso_{t}.png" for t in tags]
+        slices = [png / f"density_slice_{t}.png" for t in tags]
+        extra = [png / n for n in ("montage_iso.png", "montage_slice.png", "density_iso.gif",
+                                   "density_slice.gif")]
+        self.assertEqual(sorted(png.iterdir()), sorted(iso + slices + extra), r.stdout)
+        self.assertIn("particles.pvd is not rendered", r.stderr)
+        self.assertIn("density colour range [1, 3] (rho_light, rho_heavy of case.toml)",
+                      r.stdout)
+        self.assertIn("density isosurface at 2 ((rho_light + rho_heavy)/2 of case.toml)",
+                      r.stdout)
+        triangles = [int(n) for n in re.findall(r"isosurface (\d+) triangles", r.stdout)]
+        self.assertEqual(len(triangles), len(TIMES), r.stdout)
+        self.assertTrue(all(n > 0 for n in triangles), r.stdout)
+        # Not blank; the slices and their montage show both fluids.
+        self.check_png(self.SIZE, iso, density=False)
+        self.check_png(self.MONTAGE_SIZE, [png / "montage_iso.png"], density=False)
+        self.check_png(self.SIZE, slices, density=True)
+        self.check_png(self.MONTAGE_SIZE, [png / "montage_slice.png"], density=True)
+        # The isosurface itself is drawn, not only the outline and the colour bar (3.7 % of
+        # a snapshot, 1.7 % of the montage with an empty isosurface; 7.6-9.1 % with it).
+        for path in iso + [png / "montage_iso.png"]:
+            self.assertGreater(saturated_fraction(path), 0.06, path)
+        # The slice has no holes: no white pixel inside the domain panel (the colour bar's
+        # right edge is 120 px from the figure's, the panel's left edge 64 px from it).
+        from PIL import Image
+
+        img = np.asarray(Image.open(slices[-1]).convert("RGB")).astype(int)
+        rows = img[80:-80, 80:-160]  # inside the panel for a 400x500 figure of a 1 x 2 plane
+        white = (rows.min(axis=2) > 245).mean()
+        self.assertLess(white, 0.001, f"{slices[-1]}: {white:.2%} white inside the panel")
+
+    def test_isosurface_lies_on_the_interface(self):
+        import pyvista as pv
+        import render_density
+
+        box = (0.0, DOMAIN_3D[0], 0.0, DOMAIN_3D[1], 0.0, DOMAIN_3D[2])
+        mesh = pv.read(self.out / "fields" / "fields_000100.vtu")
+        surface = render_density.IsoRenderer(pv, box, "density", 2.0).surface(mesh)
+        self.assertGreater(surface.n_cells, 0)
+        x, y, z = np.asarray(surface.points).T
+        error = np.abs(z - interface_3d(x, y, TIMES[-1])).max()
+        # Within a cell height of the interface (0.15 measured: the coarse cells cut the
+        # steep wave), and across the whole box.
+        self.assertLess(error, DOMAIN_3D[2] / CELLS_3D[2], f"max |z - interface| {error:.3g}")
+        self.assertGreater(min(np.ptp(x), np.ptp(y)), 0.99)
+        empty = render_density.IsoRenderer(pv, box, "density", 3.5).surface(mesh)
+        self.assertEqual(empty.n_cells, 0)
+
+    def test_particles_are_refused_in_3d(self):
+        r = self.render("--source", "particles")
+        self.assertEqual(r.returncode, 2, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        self.assertEqual(len(lines), 1, r.stderr)
+        self.assertIn("3D run", lines[0])
+        self.assertIn("--source mesh", lines[0])
+        self.assertFalse((self.out / "png").exists() and list((self.out / "png").iterdir()))
+
+    def test_tetrahedra_make_it_3d_without_a_case_domain(self):
+        (self.out / "case.toml").write_text('name = "synthetic_3d"\n')
+        r = self.render("--field", "pressure", "--times", "1", "--no-montage", "--source",
+                        "mesh")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        png = self.out / "png"
+        self.assertEqual(sorted(p.name for p in png.iterdir()),
+                         ["pressure_iso_000100.png", "pressure_slice_000100.png"])
+        self.assertIn("pressure colour range [0, 6] (data range of the 1 rendered snapshot(s))",
+                      r.stdout)
+        self.assertIn("pressure isosurface at 3 (middle of the colour range)", r.stdout)
+        self.check_png(self.SIZE, sorted(png.glob("*.png")), density=False)
 
 
 class PlotMass(RunFolder):
