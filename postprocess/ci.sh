@@ -7,7 +7,8 @@
 #    apt-get exists and they are missing;
 # 2. creates postprocess/.venv and installs requirements.txt (skipped when unchanged);
 # 3. runs render_density.py (with --gif) and plot_mass.py on OUTDIR;
-# 4. runs check_png.py on every PNG they wrote (sizes, not blank, both fluid colours);
+# 4. runs check_png.py on every PNG they wrote (sizes, not blank, both fluid colours; the
+#    isosurface images of a 3D run are coloured by height: sizes and not blank only);
 # 5. runs the unit tests (test_postprocess.py, synthetic run folders in a temporary directory)
 #    and prints "postprocess-tests: N passed, M failed" as its last line.
 # Exits non-zero on the first failure (for the tests: after the summary line).
@@ -72,8 +73,13 @@ step "plot_mass.py $OUTDIR"
 
 PNG="$OUTDIR/png"
 shopt -s nullglob
-snapshots=("$PNG"/density_*.png)
-montages=("$PNG"/montage*.png)
+snapshots=() montages=() iso_snapshots=() iso_montages=()
+for f in "$PNG"/density_*.png; do
+    case $f in */density_iso_*) iso_snapshots+=("$f") ;; *) snapshots+=("$f") ;; esac
+done
+for f in "$PNG"/montage*.png; do
+    case $f in */montage_iso.png) iso_montages+=("$f") ;; *) montages+=("$f") ;; esac
+done
 plots=("$PNG/mass_drift.png")
 if [ -f "$PNG/interface.png" ]; then plots+=("$PNG/interface.png"); fi
 if [ ${#snapshots[@]} -eq 0 ] || [ ${#montages[@]} -eq 0 ]; then
@@ -88,6 +94,13 @@ fi
 step "check_png.py (${#snapshots[@]} snapshots, ${#montages[@]} montages, ${#plots[@]} plots)"
 "$PY" "$HERE/check_png.py" --size "$SNAPSHOT_SIZE" --density "${snapshots[@]}"
 "$PY" "$HERE/check_png.py" --size "$MONTAGE_SIZE" --density "${montages[@]}"
+if [ ${#iso_snapshots[@]} -gt 0 ]; then
+    step "check_png.py (${#iso_snapshots[@]} isosurface snapshots, ${#iso_montages[@]} montages)"
+    "$PY" "$HERE/check_png.py" --size "$SNAPSHOT_SIZE" "${iso_snapshots[@]}"
+    if [ ${#iso_montages[@]} -gt 0 ]; then
+        "$PY" "$HERE/check_png.py" --size "$MONTAGE_SIZE" "${iso_montages[@]}"
+    fi
+fi
 "$PY" "$HERE/check_png.py" --size "$PLOT_SIZE" "${plots[@]}"
 
 # --- unit tests ------------------------------------------------------------------------

@@ -300,14 +300,39 @@ class RenderDensity3D(unittest.TestCase):
         # a snapshot, 1.7 % of the montage with an empty isosurface; 7.6-9.1 % with it).
         for path in iso + [png / "montage_iso.png"]:
             self.assertGreater(saturated_fraction(path), 0.06, path)
-        # The slice has no holes: no white pixel inside the domain panel (the colour bar's
-        # right edge is 120 px from the figure's, the panel's left edge 64 px from it).
-        from PIL import Image
-
-        img = np.asarray(Image.open(slices[-1]).convert("RGB")).astype(int)
-        rows = img[80:-80, 80:-160]  # inside the panel for a 400x500 figure of a 1 x 2 plane
-        white = (rows.min(axis=2) > 245).mean()
+        # The slice has no holes (y = 1/2 runs along cell faces): no white pixel in the panel.
+        panel = self.slice_panel(slices[-1])
+        white = (panel.min(axis=2) > 245).mean()
         self.assertLess(white, 0.001, f"{slices[-1]}: {white:.2%} white inside the panel")
+
+    def slice_panel(self, path: Path):
+        """The domain panel of a slice PNG (SIZE) as an RGB array, top row = top of the box."""
+        from PIL import Image
+        import render_density
+
+        size = tuple(int(v) for v in self.SIZE.split("x"))
+        layout = render_density.Layout(size, DOMAIN_3D[0] / DOMAIN_3D[2], 1)
+        (px, py), (dw, dh) = layout.panels[0], layout.domain_px
+        img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+        top = size[1] - py - dh  # the layout counts from the bottom
+        return img[top:top + dh, px:px + dw]
+
+    def test_slice_shows_x_to_the_right_and_z_up(self):
+        import pyvista as pv
+
+        path = self.out / "fields" / "fields_000000.vtu"
+        mesh = pv.read(path)
+        x, _, z = mesh.points.T
+        mesh.point_data["density"] = np.where((x > 0.7) & (z > 1.5), 3.0, 1.0)
+        write_vtu(mesh, path)
+        r = self.render("--times", "0", "--no-montage")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        panel = self.slice_panel(self.out / "png" / "density_slice_000000.png")
+        h, w = panel.shape[:2]
+        heavy, light = VIRIDIS_TOP, np.array([68, 1, 84])
+        for (row, col), colour in (((h // 20, w - w // 20), heavy), ((h // 20, w // 20), light),
+                                   ((h - h // 20, w - w // 20), light)):
+            self.assertLess(np.abs(panel[row, col] - colour).sum(), 10, (row, col, colour))
 
     def test_isosurface_lies_on_the_interface(self):
         import pyvista as pv
