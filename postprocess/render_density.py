@@ -523,13 +523,13 @@ def main_3d(pv, plt, args, case: dict, series: dict, png: Path):
     if not series["mesh"]:
         raise Fail(f"{outdir} is a 3D run without fields.pvd snapshots (particles are not "
                    f"rendered in 3D)")
-    if args.source == "both" and series["particles"]:
-        print("note: 3D run: particles.pvd is not rendered (millions of points); drawing the "
-              "mesh field", file=sys.stderr)
     arrays = point_arrays(pv, series["mesh"][0].path)
     if args.field not in arrays:
         raise Fail(f"no point array '{args.field}' to render (fields.pvd has "
                    f"{', '.join(arrays) or 'none'})")
+    if args.source == "both" and series["particles"]:
+        print("note: 3D run: particles.pvd is not rendered (millions of points); drawing the "
+              "mesh field", file=sys.stderr)
     size = parse_size(args.size or SIZES_3D[0])
     montage_size = parse_size(args.montage_size or SIZES_3D[1])
     domain = case_domain(case)
