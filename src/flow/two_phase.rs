@@ -15,19 +15,26 @@
 //! with `ρ_h^0` for `u_h^0`.
 
 use super::{FlowError, Phase, PhaseTimes};
-use crate::fem::{CellTables, DgField, LagrangeTriangle, TraceSpace};
-use crate::mesh::Mesh;
+use crate::fem::{CellBasis, CellTables, DgField, LagrangeCell, TraceSpace};
+use crate::mesh::{Mesh, Triangle};
 use crate::particles::{
     advect, control_population, ButcherTableau, CellVelocity, Particles, PopulationBounds,
     PopulationReport, PropertyId, Tracker, VelocityField,
 };
 use crate::projection::{
     project_l2, Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
-    ProjectionError,
+    ProjectionCell, ProjectionError,
 };
+use crate::stokes::element::StokesCell;
 use crate::stokes::{
     BackwardEuler, StokesCoefficients, StokesInputs, StokesSolution, StokesSolver,
 };
+
+/// A reference cell the two-phase step runs on (triangles, tetrahedra): the Stokes and
+/// projection cells in one bound.
+pub trait FlowCell<const D: usize>: StokesCell<D> + ProjectionCell<D> {}
+
+impl<const D: usize, C: StokesCell<D> + ProjectionCell<D>> FlowCell<D> for C {}
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -164,9 +171,9 @@ impl Viscosity {
     }
 }
 
-/// Parameters of the splitting.
+/// Parameters of the splitting (dimension `D`).
 #[derive(Clone, Debug)]
-pub struct TwoPhaseParams {
+pub struct TwoPhaseParams<const D: usize = 2> {
     /// Dynamic viscosity `μ(ρ)` of the Stokes step.
     pub viscosity: Viscosity,
     /// `true`: the inertial step of docs/method.md#one-step; `false`: the Stokes limit
@@ -174,7 +181,7 @@ pub struct TwoPhaseParams {
     /// time derivative in the Stokes step, no particle velocity update.
     pub inertia: bool,
     /// Gravity.
-    pub gravity: [f64; 2],
+    pub gravity: [f64; D],
     /// `θ_p` of the particle update.
     pub theta_p: f64,
     /// `θ_L` of the old momentum.
@@ -210,7 +217,7 @@ pub struct MeshState {
     pub rho_prev: DgField,
     /// `u_h^n`: Stokes cell velocity (advection field).
     pub velocity: DgField,
-    /// `ū_h^n`: Stokes facet velocity, `2 d + comp`.
+    /// `ū_h^n`: Stokes facet velocity, `D d + comp`.
     pub facet_velocity: Vec<f64>,
     /// `u*^n`: projected velocity (not updated in the Stokes limit).
     pub u_star: DgField,
@@ -227,9 +234,9 @@ pub struct MeshState {
 pub struct ParticleSlots {
     /// `ρ_p`.
     pub rho: PropertyId,
-    /// `u_p` (2).
+    /// `u_p` (`D` components).
     pub velocity: PropertyId,
-    /// `δu_p` (2): the last increment.
+    /// `δu_p` (`D` components): the last increment.
     pub increment: PropertyId,
 }
 
@@ -273,56 +280,57 @@ pub struct TwoPhaseReport {
     pub population: (usize, usize),
 }
 
-/// Two-phase solver state: mesh, particles, mesh fields and the reusable solvers.
-pub struct TwoPhase {
+/// Two-phase solver state: mesh, particles, mesh fields and the reusable solvers, in
+/// dimension `D` on cells `C` (default: triangles).
+pub struct TwoPhase<const D: usize = 2, C: FlowCell<D> = Triangle> {
     /// The mesh (shared with the case that loaded it, so a Gmsh mesh is held once).
-    pub mesh: std::sync::Arc<Mesh>,
+    pub mesh: std::sync::Arc<Mesh<D, C>>,
     /// Particle tracking.
-    pub tracker: Tracker,
+    pub tracker: Tracker<D>,
     /// Particles (sorted by cell).
-    pub particles: Particles,
+    pub particles: Particles<D>,
     /// Property slots.
     pub slots: ParticleSlots,
     /// Cell basis `P_k`.
-    pub basis: LagrangeTriangle,
+    pub basis: <C as LagrangeCell<D>>::Basis,
     /// Mesh fields.
     pub state: MeshState,
     /// Facet velocity space of `state.facet_velocity`.
     pub facet_velocity_space: Arc<TraceSpace>,
     /// Parameters.
-    pub params: TwoPhaseParams,
+    pub params: TwoPhaseParams<D>,
     /// Completed steps.
     pub step: usize,
     /// Current time.
     pub time: f64,
-    density_projection: PdeProjection,
-    momentum_projection: PdeProjection,
-    stokes: StokesSolver,
-    tables: CellTables,
+    density_projection: PdeProjection<D, C>,
+    momentum_projection: PdeProjection<D, C>,
+    stokes: StokesSolver<D, C>,
+    tables: CellTables<D>,
 }
 
-impl TwoPhase {
+impl<const D: usize, C: FlowCell<D>> TwoPhase<D, C> {
     /// Builds the solver. `state` holds the initial mesh fields (method.md#initial-state: `ρ_h^0`, all velocities 0).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        mesh: std::sync::Arc<Mesh>,
-        tracker: Tracker,
-        particles: Particles,
+        mesh: std::sync::Arc<Mesh<D, C>>,
+        tracker: Tracker<D>,
+        particles: Particles<D>,
         slots: ParticleSlots,
         state: MeshState,
-        stokes: StokesSolver,
+        stokes: StokesSolver<D, C>,
         facet_velocity_space: Arc<TraceSpace>,
-        params: TwoPhaseParams,
+        params: TwoPhaseParams<D>,
     ) -> Result<Self, FlowError> {
         let k = state.rho.degree;
         let err = |source| FlowError::Projection { step: 0, source };
         let mut density_projection =
-            PdeProjection::new(&mesh, k, params.density_projection).map_err(err)?;
+            PdeProjection::on(&mesh, k, params.density_projection).map_err(err)?;
         let mut momentum_projection =
-            PdeProjection::new(&mesh, k, params.momentum_projection).map_err(err)?;
+            PdeProjection::on(&mesh, k, params.momentum_projection).map_err(err)?;
         density_projection.set_reuse(params.reuse);
         momentum_projection.set_reuse(params.reuse);
-        let basis = LagrangeTriangle::new(k);
+        let basis = C::lagrange(k);
         let tables = CellTables::new(&basis, 3 * k);
         Ok(TwoPhase {
             mesh,
@@ -370,7 +378,7 @@ impl TwoPhase {
     pub fn unknowns(&self) -> [usize; 3] {
         [
             self.density_projection.num_unknowns(),
-            2 * self.momentum_projection.num_unknowns(),
+            D * self.momentum_projection.num_unknowns(),
             self.stokes.num_unknowns(),
         ]
     }
@@ -429,7 +437,7 @@ impl TwoPhase {
 
     /// The Stokes solver, holding the condensed matrix of the last step
     /// ([`StokesSolver::matrix_values`]).
-    pub fn stokes(&self) -> &StokesSolver {
+    pub fn stokes(&self) -> &StokesSolver<D, C> {
         &self.stokes
     }
 
@@ -511,7 +519,7 @@ impl TwoPhase {
                 offsets: self.particles.offsets(),
                 order: self.particles.order(),
                 values: self.particles.property(self.slots.velocity),
-                dim: 2,
+                dim: D,
             };
             let mesh = &self.mesh;
             let stokes = &mut self.stokes;
@@ -655,8 +663,8 @@ impl TwoPhase {
         let s = &self.state;
         let n = self.basis.dim();
         let tables = &self.tables;
-        let mut out = vec![0.0; self.mesh.num_cells() * 2];
-        out.par_chunks_mut(2).enumerate().for_each(|(c, o)| {
+        let mut out = vec![0.0; self.mesh.num_cells() * D];
+        out.par_chunks_mut(D).enumerate().for_each(|(c, o)| {
             let g = self.mesh.cell_geometry(c);
             let (r, rp) = (s.rho.cell(c), s.rho_prev.cell(c));
             let (us, du, dup) = (s.u_star.cell(c), s.du.cell(c), s.du_prev.cell(c));
@@ -664,17 +672,17 @@ impl TwoPhase {
                 let w = tables.weight(q, g);
                 let phi = tables.phi_at(q);
                 let (mut rho, mut rho_prev) = (0.0, 0.0);
-                let mut v = [0.0; 2];
-                let mut vp = [0.0; 2];
+                let mut v = [0.0; D];
+                let mut vp = [0.0; D];
                 for i in 0..n {
                     rho += phi[i] * r[i];
                     rho_prev += phi[i] * rp[i];
-                    for d in 0..2 {
-                        v[d] += phi[i] * (us[2 * i + d] + theta * du[2 * i + d]);
-                        vp[d] += phi[i] * dup[2 * i + d];
+                    for d in 0..D {
+                        v[d] += phi[i] * (us[D * i + d] + theta * du[D * i + d]);
+                        vp[d] += phi[i] * dup[D * i + d];
                     }
                 }
-                for d in 0..2 {
+                for d in 0..D {
                     o[d] += w * (rho * v[d] + (1.0 - theta) * rho_prev * vp[d]);
                 }
             }
@@ -701,11 +709,11 @@ impl TwoPhase {
                 let mut r = [0.0];
                 state.rho.eval(mesh, basis, c, x, &mut r);
                 ps.property_mut(slots.rho)[p] = r[0].clamp(lo, hi);
-                let mut v = [0.0; 2];
+                let mut v = [0.0; D];
                 state.velocity.eval(mesh, basis, c, x, &mut v);
-                ps.property_mut(slots.velocity)[2 * p..2 * p + 2].copy_from_slice(&v);
+                ps.property_mut(slots.velocity)[D * p..D * p + D].copy_from_slice(&v);
                 state.du.eval(mesh, basis, c, x, &mut v);
-                ps.property_mut(slots.increment)[2 * p..2 * p + 2].copy_from_slice(&v);
+                ps.property_mut(slots.increment)[D * p..D * p + D].copy_from_slice(&v);
             },
         )
     }
@@ -722,12 +730,12 @@ impl TwoPhase {
             .particles
             .split_two_properties_mut(slots.velocity, slots.increment);
         let increment = CellVelocity::new(mesh, basis, du);
-        up.par_chunks_mut(2)
-            .zip(inc.par_chunks_mut(2))
+        up.par_chunks_mut(D)
+            .zip(inc.par_chunks_mut(D))
             .zip(x.par_iter().zip(cell.par_iter()))
             .for_each(|((u, od), (x, c))| {
                 let d = increment.velocity(*c as usize, *x);
-                for k in 0..2 {
+                for k in 0..D {
                     u[k] += if step == 1 {
                         d[k]
                     } else {
@@ -751,13 +759,18 @@ impl TwoPhase {
             for q in 0..tables.num_points() {
                 let phi = tables.phi_at(q);
                 let mut rho = 0.0;
-                let mut v = [0.0; 2];
+                let mut v = [0.0; D];
                 for i in 0..n {
                     rho += phi[i] * r[i];
-                    v[0] += phi[i] * u[2 * i];
-                    v[1] += phi[i] * u[2 * i + 1];
+                    for d in 0..D {
+                        v[d] += phi[i] * u[D * i + d];
+                    }
                 }
-                e += tables.weight(q, g) * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
+                let mut v2 = v[0] * v[0];
+                for d in 1..D {
+                    v2 += v[d] * v[d];
+                }
+                e += tables.weight(q, g) * 0.5 * rho * v2;
             }
             e
         })

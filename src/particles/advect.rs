@@ -4,8 +4,8 @@
 
 use super::locate::{LocateError, TrackResult, Tracker};
 use super::store::Particles;
-use crate::fem::{DgField, LagrangeTriangle};
-use crate::mesh::{Mesh, ReferenceCell};
+use crate::fem::{CellBasis, DgField, LagrangeTriangle};
+use crate::mesh::{Mesh, ReferenceCell, Triangle};
 use rayon::prelude::*;
 
 /// An explicit Runge–Kutta method as data.
@@ -61,20 +61,27 @@ impl<const D: usize> VelocityField<D> for ConstantVelocity<D> {
     }
 }
 
-/// A `[DG P_k]²` velocity evaluated with the host cell's polynomial (docs/method.md#particles).
-pub struct DgVelocity<'a> {
+/// A `[DG P_k]^D` velocity evaluated with the host cell's polynomial (docs/method.md#particles).
+pub struct DgVelocity<
+    'a,
+    const D: usize = 2,
+    C: ReferenceCell<D> = Triangle,
+    B: CellBasis<D> = LagrangeTriangle,
+> {
     /// The mesh.
-    pub mesh: &'a Mesh,
+    pub mesh: &'a Mesh<D, C>,
     /// The cell basis of the field.
-    pub basis: &'a LagrangeTriangle,
-    /// The field (2 components).
+    pub basis: &'a B,
+    /// The field (`D` components).
     pub field: &'a DgField,
 }
 
-impl VelocityField for DgVelocity<'_> {
+impl<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>> VelocityField<D>
+    for DgVelocity<'_, D, C, B>
+{
     #[inline]
-    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2] {
-        let mut u = [0.0; 2];
+    fn velocity(&self, cell: usize, x: [f64; D]) -> [f64; D] {
+        let mut u = [0.0; D];
         self.field.eval(self.mesh, self.basis, cell, x, &mut u);
         u
     }
@@ -89,9 +96,14 @@ pub struct AffineVelocity {
 }
 
 impl AffineVelocity {
-    /// The affine form of a degree-1, two-component DG field; `None` for other fields.
-    pub fn new(mesh: &Mesh, basis: &LagrangeTriangle, field: &DgField) -> Option<Self> {
-        if basis.degree != 1 || field.degree != 1 || field.components != 2 {
+    /// The affine form of a degree-1, two-component DG field on a triangle mesh; `None` for
+    /// other fields and other dimensions.
+    pub fn new<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>>(
+        mesh: &Mesh<D, C>,
+        basis: &B,
+        field: &DgField,
+    ) -> Option<Self> {
+        if D != 2 || basis.degree() != 1 || field.degree != 1 || field.components != 2 {
             return None;
         }
         let mut cells = vec![[0.0; 8]; mesh.num_cells()];
@@ -99,7 +111,7 @@ impl AffineVelocity {
             let g = mesh.cell_geometry(c);
             let at = |xi: [f64; 2]| {
                 let mut u = [0.0; 2];
-                field.eval_reference(basis, c, xi, &mut u);
+                field.eval_reference(basis, c, std::array::from_fn(|i| xi[i]), &mut u);
                 u
             };
             // u = a + D ξ with ξ = J⁻¹ (x − x₀): G = D J⁻¹
@@ -131,18 +143,24 @@ impl VelocityField for AffineVelocity {
     }
 }
 
-/// A `[DG P_k]²` field evaluated the fastest available way: through its affine form for
-/// `k = 1` ([`AffineVelocity`]), with the host cell's nodal basis otherwise ([`DgVelocity`]).
-pub enum CellVelocity<'a> {
-    /// `k = 1`.
+/// A `[DG P_k]^D` field evaluated the fastest available way: through its affine form for
+/// `k = 1` on triangles ([`AffineVelocity`]), with the host cell's nodal basis otherwise
+/// ([`DgVelocity`]).
+pub enum CellVelocity<
+    'a,
+    const D: usize = 2,
+    C: ReferenceCell<D> = Triangle,
+    B: CellBasis<D> = LagrangeTriangle,
+> {
+    /// `k = 1` on triangles (`D = 2`).
     Affine(AffineVelocity),
-    /// Any degree.
-    Nodal(DgVelocity<'a>),
+    /// Any degree, any dimension.
+    Nodal(DgVelocity<'a, D, C, B>),
 }
 
-impl<'a> CellVelocity<'a> {
+impl<'a, const D: usize, C: ReferenceCell<D>, B: CellBasis<D>> CellVelocity<'a, D, C, B> {
     /// The evaluator of `field` (basis `basis`) on `mesh`.
-    pub fn new(mesh: &'a Mesh, basis: &'a LagrangeTriangle, field: &'a DgField) -> Self {
+    pub fn new(mesh: &'a Mesh<D, C>, basis: &'a B, field: &'a DgField) -> Self {
         match AffineVelocity::new(mesh, basis, field) {
             Some(affine) => CellVelocity::Affine(affine),
             None => CellVelocity::Nodal(DgVelocity { mesh, basis, field }),
@@ -150,11 +168,17 @@ impl<'a> CellVelocity<'a> {
     }
 }
 
-impl VelocityField for CellVelocity<'_> {
+impl<const D: usize, C: ReferenceCell<D>, B: CellBasis<D>> VelocityField<D>
+    for CellVelocity<'_, D, C, B>
+{
     #[inline]
-    fn velocity(&self, cell: usize, x: [f64; 2]) -> [f64; 2] {
+    fn velocity(&self, cell: usize, x: [f64; D]) -> [f64; D] {
         match self {
-            CellVelocity::Affine(v) => v.velocity(cell, x),
+            // built only for D = 2
+            CellVelocity::Affine(v) => {
+                let u = v.velocity(cell, [x[0], x[1]]);
+                std::array::from_fn(|i| u[i])
+            }
             CellVelocity::Nodal(v) => v.velocity(cell, x),
         }
     }

@@ -13,7 +13,7 @@ pub use bounded::project_bounded_l2;
 pub use l2::project_l2;
 pub use pde::{
     cell_integrals, Advection, PdeProjection, PdeProjectionInput, PdeProjectionOutput,
-    PdeProjectionParams, ProjectionTimings,
+    PdeProjectionParams, ProjectionCell, ProjectionTimings,
 };
 
 use crate::fem::{Buffer, CellBasis};

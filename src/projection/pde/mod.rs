@@ -239,6 +239,51 @@ fn triangle_basis(degree: usize, rule: &FacetRule<3>) -> Vec<f64> {
     out
 }
 
+/// A reference cell the PDE-constrained projection runs on: how to build it
+/// ([`PdeProjection::new`] on triangles, [`PdeProjection::new_tetrahedron`]), so that code
+/// generic over the cell can ask for one ([`PdeProjection::on`]).
+pub trait ProjectionCell<const D: usize>: LagrangeCell<D> {
+    /// The projection for `DG P_k` on `mesh`.
+    ///
+    /// # Errors
+    /// A failed symbolic analysis of the condensed matrix.
+    fn pde_projection(
+        mesh: &Mesh<D, Self>,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<PdeProjection<D, Self>, ProjectionError>;
+}
+
+impl ProjectionCell<2> for crate::mesh::Triangle {
+    fn pde_projection(
+        mesh: &Mesh,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<PdeProjection, ProjectionError> {
+        PdeProjection::new(mesh, k, params)
+    }
+}
+
+impl ProjectionCell<3> for Tetrahedron {
+    fn pde_projection(
+        mesh: &Mesh<3, Tetrahedron>,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<PdeProjection<3, Tetrahedron>, ProjectionError> {
+        PdeProjection::new_tetrahedron(mesh, k, params)
+    }
+}
+
+impl<const D: usize, C: ProjectionCell<D>> PdeProjection<D, C> {
+    /// The projection for `DG P_k` on a mesh of any supported cell ([`ProjectionCell`]).
+    ///
+    /// # Errors
+    /// A failed symbolic analysis of the condensed matrix.
+    pub fn on(mesh: &Mesh<D, C>, k: usize, params: PdeProjectionParams) -> Result<Self, ProjectionError> {
+        C::pde_projection(mesh, k, params)
+    }
+}
+
 impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
     /// The projection from its cell basis, facet tables (degree `3k + 1`, facet basis `P_k`),
     /// trace space `DGT P_k` and facet-basis evaluation: the cell tables (degree `3k`), the
