@@ -279,7 +279,11 @@ impl<const D: usize, C: ProjectionCell<D>> PdeProjection<D, C> {
     ///
     /// # Errors
     /// A failed symbolic analysis of the condensed matrix.
-    pub fn on(mesh: &Mesh<D, C>, k: usize, params: PdeProjectionParams) -> Result<Self, ProjectionError> {
+    pub fn on(
+        mesh: &Mesh<D, C>,
+        k: usize,
+        params: PdeProjectionParams,
+    ) -> Result<Self, ProjectionError> {
         C::pde_projection(mesh, k, params)
     }
 }
