@@ -8,21 +8,29 @@ use pmflow::flow::two_phase::{
     MeshState, ParticleSlots, ProjectionFlux, StokesDensity, TwoPhase, TwoPhaseParams, Viscosity,
 };
 use pmflow::flow::PhaseTimes;
-use pmflow::mesh::cuboid;
+use pmflow::mesh::{cuboid, Tetrahedron};
 use pmflow::particles::{seed, ButcherTableau, PopulationBounds, Tracker};
 use pmflow::projection::{project_bounded_l2, ParticleView, PdeProjectionParams};
 use pmflow::stokes::{BoundaryConditions, StokesParameters, StokesSolver, WallCondition};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-#[test]
-fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() {
-    let (rho_light, rho_heavy) = (1.0, 3.0);
-    let mesh =
-        Arc::new(cuboid([[0.0; 3], [1.0, 1.0, 4.0]], [6, 6, 24], [true, true, false]).unwrap());
+const RHO: (f64, f64) = (1.0, 3.0);
+
+/// The Rayleigh–Taylor set-up on `n × n × 4n` cubes with `per_cell` particles per tetrahedron.
+fn rayleigh_taylor(n: usize, per_cell: usize, zeta: f64) -> TwoPhase<3, Tetrahedron> {
+    let (rho_light, rho_heavy) = RHO;
+    let mesh = Arc::new(
+        cuboid(
+            [[0.0; 3], [1.0, 1.0, 4.0]],
+            [n, n, 4 * n],
+            [true, true, false],
+        )
+        .unwrap(),
+    );
     let k = 1;
     let tracker = Tracker::new(&*mesh, &[]);
-    let mut particles = seed::random_per_cell(&*mesh, 24, 1);
+    let mut particles = seed::random_per_cell(&*mesh, per_cell, 1);
     let slots = ParticleSlots {
         rho: particles.add_property(1),
         velocity: particles.add_property(3),
@@ -81,11 +89,7 @@ fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() 
         gravity: [0.0, 0.0, -1.0],
         theta_p: 0.5,
         theta_l: 1.0,
-        // ζ ∫∇ψ·∇ψ weighs against the particle term Σ_p ψ(x_p)² like h^{D−2} times shape
-        // constants: on this mesh (cubes of 1/6, 6 tetrahedra each) the 2D default ζ = 20 is
-        // about 13 times weaker relative to the particles than on the 2D meshes, and the first
-        // step overshoots to [0.13, 4.08]; ζ = 300 gives the 2D balance (docs/method.md#the-regularisation-zeta)
-        density_projection: projection(300.0),
+        density_projection: projection(zeta),
         momentum_projection: projection(0.0),
         flux: ProjectionFlux::FacetVelocity,
         stokes_density: StokesDensity::New,
@@ -96,7 +100,7 @@ fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() 
         population_seed: 1,
         density_bounds: [rho_light, rho_heavy],
     };
-    let mut sim = TwoPhase::new(
+    TwoPhase::new(
         mesh.clone(),
         tracker,
         particles,
@@ -106,7 +110,16 @@ fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() 
         facet_space,
         params,
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() {
+    // ζ ∫∇ψ·∇ψ weighs against the particle term Σ_p ψ(x_p)² like h^{D−2} times shape
+    // constants: on this mesh (cubes of 1/6, 6 tetrahedra each) the 2D default ζ = 20 is
+    // about 13 times weaker relative to the particles than on the 2D meshes, and the first
+    // step overshoots to [0.13, 4.08]; ζ = 300 gives the 2D balance (docs/method.md#the-regularisation-zeta)
+    let mut sim = rayleigh_taylor(6, 24, 300.0);
     let m0 = sim.mass();
     let mut times = PhaseTimes::default();
     let mut energy = 0.0;
@@ -145,5 +158,46 @@ fn rayleigh_taylor_steps_on_tetrahedra_conserve_mass_and_stay_divergence_free() 
             r.kinetic_energy
         );
         energy = r.kinetic_energy;
+    }
+}
+
+/// Cost of a step on the 3D issue's benchmark meshes (`PMFLOW_3D_CUBES=n`, default 8: 8 × 8 × 32
+/// cubes, 20 particles per tetrahedron): prints the phase split of three steps.
+#[test]
+#[ignore = "a measurement, minutes in release"]
+fn rayleigh_taylor_step_cost_on_tetrahedra() {
+    let n: usize = std::env::var("PMFLOW_3D_CUBES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let t = std::time::Instant::now();
+    let mut sim = rayleigh_taylor(n, 20, 20.0 * 6.0 * n as f64 / 8.0);
+    println!(
+        "{n}x{n}x{} cubes: {} tetrahedra, {} particles, unknowns {:?}, factor entries {:?}, set-up {:.1} s",
+        4 * n,
+        sim.mesh.num_cells(),
+        sim.particles.len(),
+        sim.unknowns(),
+        sim.factor_nonzeros(),
+        t.elapsed().as_secs_f64()
+    );
+    for _ in 0..3 {
+        let mut times = PhaseTimes::default();
+        let t = std::time::Instant::now();
+        let r = sim.step(0.01, &mut times).unwrap();
+        println!(
+            "step {}: {:.2} s (advect {:.2}, density {:.2}, momentum {:.2}, Stokes assembly {:.2}, Stokes solve {:.2} of which factorisation {:.2}, update {:.2}, diagnostics {:.2}); div {:.1e}",
+            r.step,
+            t.elapsed().as_secs_f64(),
+            times.advect,
+            times.project_density,
+            times.project_momentum,
+            times.stokes_assemble,
+            times.stokes_solve,
+            times.stokes_factorisation,
+            times.particle_update,
+            times.diagnostics,
+            r.div_u_max
+        );
     }
 }
