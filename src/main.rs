@@ -145,6 +145,8 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                 let estimate = app::stokes_study::ensure_fits(&study)?;
                 let memory = app::memory::describe(estimate, app::memory::available_bytes());
                 (toml::to_string(&study).expect("serialisable"), memory)
+            } else if let Some(c) = app::config::load_case_3d(&case, &text, &set)? {
+                (toml::to_string(&c).expect("serialisable"), String::new())
             } else {
                 let loaded = app::load_case(&case, &set)?;
                 let memory = app::memory::check_report(&loaded.config)?;
@@ -177,6 +179,7 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                     case.display()
                 )));
             }
+            refuse_3d(&case, &text, &set, "runs")?;
             let loaded = app::load_case(&case, &set)?;
             app::memory::ensure_fits(&loaded.config, false)?;
             let opts = RunOptions { out, quiet, force };
@@ -196,6 +199,7 @@ fn dispatch(command: Command) -> Result<(), AppError> {
             set,
             out,
         } => {
+            refuse_3d(&case, &read_case(&case)?, &set, "benchmarks")?;
             let loaded = app::load_case(&case, &set)?;
             let opts = RunOptions {
                 out,
@@ -212,6 +216,14 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                 app::stokes_study::stokes_convergence(&case, &text, &set, out)?;
                 return Ok(());
             }
+            if let Some(c) = app::config::load_case_3d(&case, &text, &set)? {
+                let dir_path = out.unwrap_or_else(|| PathBuf::from("output").join(&c.name));
+                let dir = app::output::OutputDir::for_report(&dir_path)?;
+                let rows = app::scalar::convergence_scalar_3d(&c, |rows| {
+                    app::scalar::write_convergence_csv(&dir.path, rows)
+                })?;
+                return print_scalar_table(&dir.path, &rows);
+            }
             let loaded = app::load_case(&case, &set)?;
             app::memory::ensure_fits(&loaded.config, true)?;
             let opts = RunOptions {
@@ -223,45 +235,67 @@ fn dispatch(command: Command) -> Result<(), AppError> {
             let rows = app::scalar::convergence_scalar(&loaded.config, |rows| {
                 app::scalar::write_convergence_csv(&dir.path, rows)
             })?;
-            let mut table = format!(
-                "{:>2} {:>7} {:>9} {:>9} {:>10} {:>6} {:>10} {:>10} {:>8}\n",
-                "k",
-                "cells",
-                "dt",
-                "particles",
-                "L2 error",
-                "rate",
-                "eq.(14)",
-                "mass err",
-                "wall s"
-            );
-            for r in &rows {
-                let rate = if r.rate.is_nan() {
-                    "–".to_string()
-                } else {
-                    format!("{:.2}", r.rate)
-                };
-                table.push_str(&format!(
-                    "{:>2} {:>7} {:>9.5} {:>9} {:>10.3e} {:>6} {:>10.1e} {:>10.1e} {:>8.2}\n",
-                    r.k,
-                    r.cells,
-                    r.dt,
-                    r.particles,
-                    r.l2_error,
-                    rate,
-                    r.local_mass_residual,
-                    r.global_mass_error,
-                    r.wall_s
-                ));
-            }
-            app::scalar::write_convergence_csv(&dir.path, &rows)?;
-            table.push_str(&format!(
-                "wrote {}\n",
-                dir.path.join("convergence.csv").display()
-            ));
-            // the table is a view: the results are in convergence.csv even if stdout is closed
-            let _ = app::console::print(&table);
-            Ok(())
+            print_scalar_table(&dir.path, &rows)
         }
+    }
+}
+
+/// Refuses (exit 2) the commands 3D cases do not have yet: only `convergence` and `check`
+/// take a 3D `[mesh]`.
+fn refuse_3d(
+    case: &std::path::Path,
+    text: &str,
+    set: &[String],
+    what: &str,
+) -> Result<(), AppError> {
+    if let Some(c) = app::config::load_case_3d(case, text, set)? {
+        return Err(AppError::Input(format!(
+            "{}: 3D {what} are not available yet (model = {:?}); pmflow convergence {} runs its \
+             3D refinement study",
+            case.display(),
+            c.model,
+            case.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Writes `convergence.csv` of a scalar study once more and prints its table.
+fn print_scalar_table(
+    dir: &std::path::Path,
+    rows: &[app::scalar::ConvergenceRow],
+) -> Result<(), AppError> {
+    {
+        let mut table = format!(
+            "{:>2} {:>7} {:>9} {:>9} {:>10} {:>6} {:>10} {:>10} {:>8}\n",
+            "k", "cells", "dt", "particles", "L2 error", "rate", "eq.(14)", "mass err", "wall s"
+        );
+        for r in rows {
+            let rate = if r.rate.is_nan() {
+                "–".to_string()
+            } else {
+                format!("{:.2}", r.rate)
+            };
+            table.push_str(&format!(
+                "{:>2} {:>7} {:>9.5} {:>9} {:>10.3e} {:>6} {:>10.1e} {:>10.1e} {:>8.2}\n",
+                r.k,
+                r.cells,
+                r.dt,
+                r.particles,
+                r.l2_error,
+                rate,
+                r.local_mass_residual,
+                r.global_mass_error,
+                r.wall_s
+            ));
+        }
+        app::scalar::write_convergence_csv(dir, rows)?;
+        table.push_str(&format!(
+            "wrote {}\n",
+            dir.join("convergence.csv").display()
+        ));
+        // the table is a view: the results are in convergence.csv even if stdout is closed
+        let _ = app::console::print(&table);
+        Ok(())
     }
 }

@@ -2,15 +2,17 @@
 //! translating-pulse refinement study of the seed's Table 1 (docs/validation.md#translating-pulse-table-1).
 
 use super::checkpoint::Checkpoint;
+use super::config::Case3d;
 use super::config::{CaseConfig, InitialScalar, Layout, TransportConfig};
 use super::output::{f, i, Snapshots};
 use super::run::{RunOutcome, RunTotals, Simulation, StepRecord};
 use super::{AppError, RunOptions};
-use crate::fem::{CellTables, DgField, LagrangeTriangle};
-use crate::flow::scalar::ScalarTransport;
+use crate::fem::{CellTables, DgField, LagrangeCell, LagrangeTriangle};
+use crate::flow::scalar::{ScalarStepReport, ScalarTransport};
 use crate::io::{self, CsvLog, CsvValue};
-use crate::particles::{seed, Tracker};
-use crate::projection::PdeProjectionParams;
+use crate::mesh::{Mesh, Tetrahedron};
+use crate::particles::{seed, Particles, PropertyId, Tracker};
+use crate::projection::{PdeProjection, PdeProjectionParams};
 use serde_json::{Map, Value};
 use std::path::Path;
 use std::time::Instant;
@@ -42,21 +44,39 @@ pub const CONVERGENCE_COLUMNS: [&str; 9] = [
     "wall_s",
 ];
 
-/// The initial / exact scalar field at time `t` for a constant velocity `a` (periodic).
-fn exact_scalar(
-    t: &TransportConfig,
-    domain: [[f64; 2]; 2],
-) -> impl Fn([f64; 2], f64) -> f64 + Sync + '_ {
-    let [[x0, y0], [x1, y1]] = domain;
-    let a = t.velocity;
-    let initial = t.initial;
+/// The initial / exact scalar field at time `t` for a constant velocity `a` (periodic) on the
+/// box `domain` of any dimension.
+fn exact_scalar<const D: usize>(
+    initial: InitialScalar,
+    a: [f64; D],
+    domain: [[f64; D]; 2],
+) -> impl Fn([f64; D], f64) -> f64 + Sync {
+    let [lo, hi] = domain;
     move |x, time| match initial {
         InitialScalar::SinePulse => {
             let two_pi = 2.0 * std::f64::consts::PI;
-            (two_pi * (x[0] - a[0] * time - x0) / (x1 - x0)).sin()
-                * (two_pi * (x[1] - a[1] * time - y0) / (y1 - y0)).sin()
+            (0..D)
+                .map(|i| (two_pi * (x[i] - a[i] * time - lo[i]) / (hi[i] - lo[i])).sin())
+                .product()
         }
     }
+}
+
+/// Gives every particle the value of `ψ_h^0` in its host cell, as a new property.
+fn carry_initial_values<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    basis: &C::Basis,
+    psi: &DgField,
+    particles: &mut Particles<D>,
+) -> PropertyId {
+    let value = particles.add_property(1);
+    let (x, cells, v) = particles.split_property_mut(value);
+    for p in 0..x.len() {
+        let mut o = [0.0];
+        psi.eval(mesh, basis, cells[p] as usize, x[p], &mut o);
+        v[p] = o[0];
+    }
+    value
 }
 
 /// Builds the scalar transport state of a case: mesh, `ψ_h^0` (nodal interpolant), particles
@@ -68,7 +88,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
         .map_err(|e| AppError::Setup(e.to_string()))?;
     let k = config.discretisation.k;
     let basis = LagrangeTriangle::new(k);
-    let exact = exact_scalar(t, mesh.domain);
+    let exact = exact_scalar(t.initial, t.velocity, mesh.domain);
     let psi = DgField::interpolate(&mesh, &basis, 1, |x, o| o[0] = exact(x, 0.0));
     let tracker = Tracker::new(&mesh, &[]);
     let mut particles = match config.particles.layout {
@@ -78,15 +98,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
         }
     };
     check_unisolvent_counts(&particles, k)?;
-    let value = particles.add_property(1);
-    {
-        let (x, cells, v) = particles.split_property_mut(value);
-        for p in 0..x.len() {
-            let mut o = [0.0];
-            psi.eval(&mesh, &basis, cells[p] as usize, x[p], &mut o);
-            v[p] = o[0];
-        }
-    }
+    let value = carry_initial_values(&mesh, &basis, &psi, &mut particles);
     let params = PdeProjectionParams {
         beta: config.projection.beta,
         zeta: config.projection.zeta,
@@ -110,7 +122,15 @@ pub fn check_unisolvent_counts(
     particles: &crate::particles::Particles,
     k: usize,
 ) -> Result<(), AppError> {
-    let needed = crate::fem::dim_pk(k);
+    check_counts(particles, k, crate::fem::dim_pk(k))
+}
+
+/// [`check_unisolvent_counts`] in any dimension, `needed` being `dim P_k` on the cells.
+fn check_counts<const D: usize>(
+    particles: &Particles<D>,
+    k: usize,
+    needed: usize,
+) -> Result<(), AppError> {
     let o = particles.offsets();
     if let Some(c) = (0..particles.num_cells()).find(|&c| ((o[c + 1] - o[c]) as usize) < needed) {
         return Err(AppError::Input(format!(
@@ -144,16 +164,27 @@ pub struct ScalarRunResult {
 /// Runs a scalar case to `t_end`; calls `on_step` after every step (for logging/progress).
 pub fn run_scalar_steps(
     config: &CaseConfig,
-    mut on_step: impl FnMut(
-        &ScalarTransport,
-        &crate::flow::scalar::ScalarStepReport,
-        f64,
-    ) -> Result<(), AppError>,
+    on_step: impl FnMut(&ScalarTransport, &ScalarStepReport, f64) -> Result<(), AppError>,
 ) -> Result<(ScalarTransport, ScalarRunResult), AppError> {
-    let mut state = build_scalar(config)?;
+    let state = build_scalar(config)?;
+    let transport = config
+        .transport_table()
+        .map_err(|e| AppError::Setup(e.to_string()))?;
+    let exact = exact_scalar(transport.initial, transport.velocity, state.mesh.domain);
+    run_state(state, &config.time, exact, on_step)
+}
+
+/// The time loop of a scalar run in any dimension: `round(t_end / dt)` steps, then the `L²`
+/// error against `exact` at the final time and the conservation measures.
+fn run_state<const D: usize, C: LagrangeCell<D>>(
+    mut state: ScalarTransport<D, C>,
+    time: &super::config::TimeConfig,
+    exact: impl Fn([f64; D], f64) -> f64 + Sync,
+    mut on_step: impl FnMut(&ScalarTransport<D, C>, &ScalarStepReport, f64) -> Result<(), AppError>,
+) -> Result<(ScalarTransport<D, C>, ScalarRunResult), AppError> {
     let m0 = state.mass();
-    let steps = config.time.steps();
-    let dt = config.time.dt;
+    let steps = time.steps();
+    let dt = time.dt;
     let start = Instant::now();
     let mut max_res: f64 = 0.0;
     for _ in 0..steps {
@@ -162,11 +193,7 @@ pub fn run_scalar_steps(
         on_step(&state, &report, m0)?;
     }
     let wall_s = start.elapsed().as_secs_f64();
-    let k = config.discretisation.k;
-    let transport = config
-        .transport_table()
-        .map_err(|e| AppError::Setup(e.to_string()))?;
-    let exact = exact_scalar(transport, state.mesh.domain);
+    let k = state.psi.degree;
     let tables = CellTables::new(&state.projection.basis, 2 * k + 6);
     let t_final = state.time;
     let l2_error = state
@@ -229,7 +256,8 @@ impl ScalarRun {
     /// `‖ψ − ψ_h‖_{L²}` against the exact translated field at the current time.
     pub fn l2_error(&self) -> f64 {
         let k = self.config.discretisation.k;
-        let exact = exact_scalar(&self.transport, self.state.mesh.domain);
+        let t = &self.transport;
+        let exact = exact_scalar(t.initial, t.velocity, self.state.mesh.domain);
         let tables = CellTables::new(&self.state.projection.basis, 2 * k + 6);
         let t = self.state.time;
         self.state
@@ -395,11 +423,11 @@ pub fn refined(config: &CaseConfig, k: usize, level: usize) -> CaseConfig {
 /// the same `k` where that level has finished too.
 fn finished_rows(
     jobs: &[(usize, usize)],
-    results: &[Option<(CaseConfig, ScalarRunResult)>],
+    results: &[Option<(f64, ScalarRunResult)>],
 ) -> Vec<ConvergenceRow> {
     let mut rows = Vec::new();
     for (j, res) in results.iter().enumerate() {
-        let Some((c, r)) = res else { continue };
+        let Some((dt, r)) = res else { continue };
         let (k, level) = jobs[j];
         let prev = (level > 0 && j > 0 && jobs[j - 1] == (k, level - 1))
             .then(|| results[j - 1].as_ref().map(|(_, p)| p.l2_error))
@@ -407,7 +435,7 @@ fn finished_rows(
         rows.push(ConvergenceRow {
             k,
             cells: r.cells,
-            dt: c.time.dt,
+            dt: *dt,
             particles: r.particles,
             l2_error: r.l2_error,
             rate: prev.map_or(f64::NAN, |e| (e / r.l2_error).log2()),
@@ -440,16 +468,124 @@ pub fn convergence_scalar(
             "a refinement study needs a scalar_transport case with [transport] (two-phase cases: use pmflow run)".into(),
         ));
     }
+    let cost = |k: usize, level: usize| {
+        let c = refined(config, k, level);
+        let facets = 1.5 * c.mesh.num_triangles().unwrap_or(0) as f64;
+        c.time.steps() as f64 * (facets * (k + 1) as f64).powf(1.5)
+    };
+    study_table(
+        conv,
+        cost,
+        |k, level| {
+            let c = refined(config, k, level);
+            run_scalar_steps(&c, |_, _, _| Ok(())).map(|(_, r)| (c.time.dt, r))
+        },
+        on_update,
+    )
+}
+
+/// The translating-pulse study on a 3D box (`cases/pulse_3d.toml`): as
+/// [`convergence_scalar`], on the tetrahedra of `mesh::cuboid`; level `i` multiplies
+/// `mesh.cells` and `particles.lattice` by `2^i` and divides `time.dt` by `2^i`.
+pub fn convergence_scalar_3d(
+    config: &Case3d,
+    on_update: impl FnMut(&[ConvergenceRow]) -> Result<(), AppError> + Send,
+) -> Result<Vec<ConvergenceRow>, AppError> {
+    let conv = config
+        .convergence
+        .as_ref()
+        .ok_or_else(|| AppError::Input("the case has no [convergence] table (levels, k)".into()))?;
+    let level = |k: usize, level: usize| {
+        config.refined(k, level).ok_or_else(|| {
+            AppError::Input(format!(
+                "convergence.levels: level {level} overflows the sizes"
+            ))
+        })
+    };
+    let cost = |k: usize, l: usize| {
+        let Ok(c) = level(k, l) else { return 0.0 };
+        let facets = 2.0 * c.mesh.num_tetrahedra().unwrap_or(0) as f64;
+        let m = ((k + 1) * (k + 2) / 2) as f64;
+        c.time.steps() as f64 * (facets * m).powf(1.5)
+    };
+    study_table(
+        conv,
+        cost,
+        |k, l| {
+            let c = level(k, l)?;
+            let state = build_scalar_3d(&c)?;
+            let t = &c.transport;
+            let exact = exact_scalar(t.initial, t.velocity, state.mesh.domain);
+            run_state(state, &c.time, exact, |_, _, _| Ok(())).map(|(_, r)| (c.time.dt, r))
+        },
+        on_update,
+    )
+}
+
+/// Builds the scalar transport state of a 3D case, as [`build_scalar`] on tetrahedra; the
+/// projection reuses its factorisation when `solver.reuse_projection_factorisation` is set.
+pub fn build_scalar_3d(config: &Case3d) -> Result<ScalarTransport<3, Tetrahedron>, AppError> {
+    let mesh = std::sync::Arc::new(
+        config
+            .mesh
+            .build()
+            .map_err(|e| AppError::Setup(format!("mesh: {e}")))?,
+    );
+    let k = config.discretisation.k;
+    let basis = Tetrahedron::lagrange(k);
+    let t = &config.transport;
+    let exact = exact_scalar(t.initial, t.velocity, mesh.domain);
+    let psi = DgField::interpolate(&*mesh, &basis, 1, |x, o| o[0] = exact(x, 0.0));
+    let tracker = Tracker::new(&*mesh, &[]);
+    let p = &config.particles;
+    let mut particles = match p.layout {
+        Layout::Lattice => seed::regular_lattice(&*mesh, &tracker.locator, p.lattice),
+        Layout::Random => seed::random_per_cell(&*mesh, p.per_cell, p.seed),
+    };
+    check_counts(&particles, k, basis.dim())?;
+    let value = carry_initial_values(&mesh, &basis, &psi, &mut particles);
+    let params = PdeProjectionParams {
+        beta: config.projection.beta,
+        zeta: config.projection.zeta,
+        ordering: config
+            .solver
+            .ordering
+            .unwrap_or(crate::linalg::Ordering::NestedDissection),
+    };
+    let mut projection = PdeProjection::new_tetrahedron(&mesh, k, params)
+        .map_err(|source| AppError::from(crate::flow::FlowError::Projection { step: 0, source }))?;
+    projection.set_reuse(config.solver.projection_reuse_policy());
+    Ok(ScalarTransport::with_projection(
+        mesh,
+        tracker,
+        particles,
+        value,
+        psi,
+        projection,
+        t.velocity,
+        p.advection.tableau(),
+    ))
+}
+
+/// The refinement table of a scalar study: every `k` of `conv` on every level, each run
+/// `run_job(k, level)` giving its time step and result (in any dimension).
+///
+/// The runs are independent, so they are spread over the rayon threads: greedy longest-first
+/// bins by the estimated `cost(k, level)`, one bin per thread, each run inside still using the
+/// cell-parallel loops. Whenever a run finishes, `on_update` gets every finished row in table
+/// order.
+fn study_table(
+    conv: &super::config::ConvergenceConfig,
+    cost: impl Fn(usize, usize) -> f64,
+    run_job: impl Fn(usize, usize) -> Result<(f64, ScalarRunResult), AppError> + Sync,
+    on_update: impl FnMut(&[ConvergenceRow]) -> Result<(), AppError> + Send,
+) -> Result<Vec<ConvergenceRow>, AppError> {
     let jobs: Vec<(usize, usize)> = conv
         .k
         .iter()
         .flat_map(|&k| (0..conv.levels).map(move |level| (k, level)))
         .collect();
-    let cost = |&(k, level): &(usize, usize)| {
-        let c = refined(config, k, level);
-        let facets = 1.5 * c.mesh.num_triangles().unwrap_or(0) as f64;
-        c.time.steps() as f64 * (facets * (k + 1) as f64).powf(1.5)
-    };
+    let cost = |&(k, level): &(usize, usize)| cost(k, level);
     let nbins = rayon::current_num_threads().clamp(1, jobs.len().max(1));
     let mut order: Vec<usize> = (0..jobs.len()).collect();
     order.sort_by(|a, b| cost(&jobs[*b]).total_cmp(&cost(&jobs[*a])));
@@ -462,7 +598,7 @@ pub fn convergence_scalar(
         bins[lightest].1.push(j);
     }
     struct Shared<F> {
-        results: Vec<Option<(CaseConfig, ScalarRunResult)>>,
+        results: Vec<Option<(f64, ScalarRunResult)>>,
         error: Option<AppError>,
         on_update: F,
     }
@@ -473,20 +609,19 @@ pub fn convergence_scalar(
     });
     rayon::scope(|scope| {
         for (_, bin) in &bins {
-            let (jobs, shared) = (&jobs, &shared);
+            let (jobs, shared, run_job) = (&jobs, &shared, &run_job);
             scope.spawn(move |_| {
                 for &j in bin {
                     if shared.lock().expect("no poisoned lock").error.is_some() {
                         return;
                     }
                     let (k, level) = jobs[j];
-                    let c = refined(config, k, level);
-                    let outcome = run_scalar_steps(&c, |_, _, _| Ok(()));
+                    let outcome = run_job(k, level);
                     let mut guard = shared.lock().expect("no poisoned lock");
                     let sh = &mut *guard;
                     match outcome {
-                        Ok((_, r)) => {
-                            sh.results[j] = Some((c, r));
+                        Ok(r) => {
+                            sh.results[j] = Some(r);
                             let rows = finished_rows(jobs, &sh.results);
                             if let Err(e) = (sh.on_update)(&rows) {
                                 sh.error.get_or_insert(e);

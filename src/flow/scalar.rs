@@ -3,22 +3,23 @@
 //! them, constrained by the cell-wise conservation law with `ψ* = ψ_h^n` (docs/method.md#pde-constrained-projection).
 
 use super::{FlowError, Phase, PhaseTimes};
-use crate::fem::DgField;
-use crate::mesh::Mesh;
+use crate::fem::{DgField, LagrangeCell};
+use crate::mesh::{Mesh, Triangle};
 use crate::particles::{advect, ButcherTableau, ConstantVelocity, Particles, PropertyId, Tracker};
 use crate::projection::{
     Advection, ParticleView, PdeProjection, PdeProjectionInput, PdeProjectionParams,
 };
 use std::time::Instant;
 
-/// State of a scalar transport run with a constant advective velocity.
-pub struct ScalarTransport {
+/// State of a scalar transport run with a constant advective velocity on a mesh of dimension
+/// `D` with cells `C` (triangles by default).
+pub struct ScalarTransport<const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     /// The mesh (shared with the case that loaded it, so a Gmsh mesh is held once).
-    pub mesh: std::sync::Arc<Mesh>,
+    pub mesh: std::sync::Arc<Mesh<D, C>>,
     /// Particle tracking.
-    pub tracker: Tracker,
+    pub tracker: Tracker<D>,
     /// The particles.
-    pub particles: Particles,
+    pub particles: Particles<D>,
     /// Particle property holding `ψ_p`.
     pub value: PropertyId,
     /// Mesh field `ψ_h^n`.
@@ -26,9 +27,9 @@ pub struct ScalarTransport {
     /// Facet field `ψ̄_h^n` of the last projection (empty before the first step).
     pub psi_bar: Vec<f64>,
     /// The projection (tables, pattern, symbolic factorisation).
-    pub projection: PdeProjection,
+    pub projection: PdeProjection<D, C>,
     /// Advective velocity `a`.
-    pub velocity: [f64; 2],
+    pub velocity: [f64; D],
     /// Time integrator.
     pub tableau: ButcherTableau,
     /// Completed steps.
@@ -61,7 +62,8 @@ pub struct ScalarStepReport {
 }
 
 impl ScalarTransport {
-    /// Sets up the run: `psi` is `ψ_h^0`, `particles` carry `ψ_p` in property `value`.
+    /// Sets up the run on a triangle mesh: `psi` is `ψ_h^0`, `particles` carry `ψ_p` in
+    /// property `value`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         mesh: std::sync::Arc<Mesh>,
@@ -73,10 +75,29 @@ impl ScalarTransport {
         velocity: [f64; 2],
         tableau: ButcherTableau,
     ) -> Result<Self, FlowError> {
-        let k = psi.degree;
-        let projection = PdeProjection::new(&mesh, k, params)
+        let projection = PdeProjection::new(&mesh, psi.degree, params)
             .map_err(|source| FlowError::Projection { step: 0, source })?;
-        Ok(ScalarTransport {
+        Ok(Self::with_projection(
+            mesh, tracker, particles, value, psi, projection, velocity, tableau,
+        ))
+    }
+}
+
+impl<const D: usize, C: LagrangeCell<D>> ScalarTransport<D, C> {
+    /// Sets up the run with a projection built for `mesh` and the degree of `psi`
+    /// (`PdeProjection::new` on triangles, `PdeProjection::new_tetrahedron` on tetrahedra).
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_projection(
+        mesh: std::sync::Arc<Mesh<D, C>>,
+        tracker: Tracker<D>,
+        particles: Particles<D>,
+        value: PropertyId,
+        psi: DgField,
+        projection: PdeProjection<D, C>,
+        velocity: [f64; D],
+        tableau: ButcherTableau,
+    ) -> Self {
+        ScalarTransport {
             mesh,
             tracker,
             particles,
@@ -88,7 +109,7 @@ impl ScalarTransport {
             tableau,
             step: 0,
             time: 0.0,
-        })
+        }
     }
 
     /// `∫_Ω ψ_h`.

@@ -782,12 +782,17 @@ pub struct LoadedCase {
 }
 
 mod boundaries;
+mod box3d;
 mod load;
 #[cfg(test)]
 mod tests;
 mod validate;
 
 use boundaries::check_boundaries;
+pub use box3d::{
+    check_box_shape, load_case_3d, mesh_dimension, raw_table, BoxAxis, BoxMeshConfig,
+    BoxParticlesConfig, BoxTransportConfig, Case3d, MAX_TETRAHEDRA,
+};
 pub use load::{load_case, parse_case, parse_with_overrides};
 pub use validate::{
     check_name, validate, Check, InitialLayout, KeyError, ModelTables, TwoPhaseTables,

@@ -47,7 +47,7 @@ impl std::fmt::Display for KeyError {
 /// The result of a table's checks.
 pub type Check = Result<(), KeyError>;
 
-fn fail(key: &str, message: impl Into<String>) -> Check {
+pub(super) fn fail(key: &str, message: impl Into<String>) -> Check {
     Err(KeyError::new(key, message))
 }
 
@@ -245,41 +245,69 @@ impl MeshConfig {
                 "is required (or give mesh.file = \"a Gmsh .msh file\")",
             );
         };
-        let [[x0, y0], [x1, y1]] = domain;
-        if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
+        check_box(domain, cells, MAX_RECTANGLES, "rectangles")
+    }
+}
+
+/// A structured box `domain = [lo, hi]` split into `cells` boxes per direction: finite
+/// corners with `lo < hi`, at least one cell per direction, at most `max_cells` cells
+/// (`unit` names them) of a width the coordinates resolve.
+pub(super) fn check_box<const D: usize>(
+    domain: [[f64; D]; 2],
+    cells: [usize; D],
+    max_cells: usize,
+    unit: &str,
+) -> Check {
+    const AXES: [&str; 3] = ["x", "y", "z"];
+    let [lo, hi] = domain;
+    if !lo.iter().chain(&hi).all(|v| v.is_finite()) || !(0..D).all(|i| hi[i] > lo[i]) {
+        let corner = |c: &str| {
+            let v: Vec<String> = AXES[..D].iter().map(|a| format!("{a}{c}")).collect();
+            format!("[{}]", v.join(", "))
+        };
+        let order: Vec<String> = AXES[..D].iter().map(|a| format!("{a}0 < {a}1")).collect();
+        let order = match order.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+            _ => order.join(""),
+        };
+        return fail(
+            "mesh.domain",
+            format!(
+                "must be [{}, {}] with {order}, got {domain:?}",
+                corner("0"),
+                corner("1")
+            ),
+        );
+    }
+    if cells.contains(&0) {
+        return fail(
+            "mesh.cells",
+            format!("needs at least one cell per direction, got {cells:?}"),
+        );
+    }
+    let count = cells.iter().try_fold(1usize, |n, &c| n.checked_mul(c));
+    if !count.is_some_and(|r| r <= max_cells) {
+        return fail(
+            "mesh.cells",
+            format!("{cells:?} is too large (at most {max_cells} {unit})"),
+        );
+    }
+    // a domain whose cells the coordinates cannot resolve (or whose size overflows)
+    for i in 0..D {
+        let (lo, hi, n) = (lo[i], hi[i], cells[i]);
+        let h = (hi - lo) / n as f64;
+        if !(h.is_normal() && h > 1e-12 * lo.abs().max(hi.abs())) {
             return fail(
                 "mesh.domain",
-                format!("must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {domain:?}"),
+                format!(
+                    "the {} extent [{lo:e}, {hi:e}] over {n} cells gives cells of width \
+                     {h:e}, which floating point cannot resolve",
+                    AXES[i]
+                ),
             );
         }
-        if cells[0] == 0 || cells[1] == 0 {
-            return fail(
-                "mesh.cells",
-                format!("needs at least one cell per direction, got {cells:?}"),
-            );
-        }
-        let rectangles = cells[0].checked_mul(cells[1]);
-        if self.num_triangles().is_none() || !rectangles.is_some_and(|r| r <= MAX_RECTANGLES) {
-            return fail(
-                "mesh.cells",
-                format!("{cells:?} is too large (at most {MAX_RECTANGLES} rectangles)"),
-            );
-        }
-        // a domain whose cells the coordinates cannot resolve (or whose size overflows)
-        for (axis, (lo, hi, n)) in [("x", (x0, x1, cells[0])), ("y", (y0, y1, cells[1]))] {
-            let h = (hi - lo) / n as f64;
-            if !(h.is_normal() && h > 1e-12 * lo.abs().max(hi.abs())) {
-                return fail(
-                    "mesh.domain",
-                    format!(
-                        "the {axis} extent [{lo:e}, {hi:e}] over {n} cells gives cells of width \
-                         {h:e}, which floating point cannot resolve"
-                    ),
-                );
-            }
-        }
-        Ok(())
     }
+    Ok(())
 }
 
 impl DiscretisationConfig {
@@ -536,8 +564,8 @@ impl StokesConfig {
 }
 
 impl ConvergenceConfig {
-    /// 2–8 levels of a structured mesh whose finest level fits, orders 1–3.
-    pub fn validate(&self, case: &CaseConfig) -> Check {
+    /// 2–8 levels, orders 1–3 (the checks of any dimension).
+    pub fn validate_levels(&self) -> Check {
         if self.levels < 2 || self.levels > 8 {
             return fail(
                 "convergence.levels",
@@ -550,6 +578,12 @@ impl ConvergenceConfig {
                 format!("must be a non-empty list of 1, 2, 3, got {:?}", self.k),
             );
         }
+        Ok(())
+    }
+
+    /// 2–8 levels of a structured mesh whose finest level fits, orders 1–3.
+    pub fn validate(&self, case: &CaseConfig) -> Check {
+        self.validate_levels()?;
         if case.mesh.file.is_some() {
             return fail(
                 "convergence",
