@@ -140,7 +140,17 @@ fn dispatch(command: Command) -> Result<(), AppError> {
     match command {
         Command::Check { case, set } => {
             let text = read_case(&case)?;
-            let (resolved, memory) = if app::stokes_study::is_stokes_study(&text) {
+            let cube = if app::stokes_study::is_stokes_study(&text) {
+                app::stokes_study::parse_cube_study(&case, &text, &set)?
+            } else {
+                None
+            };
+            let (resolved, memory) = if let Some(study) = cube {
+                (
+                    toml::to_string(&study).expect("serialisable"),
+                    String::new(),
+                )
+            } else if app::stokes_study::is_stokes_study(&text) {
                 let study = app::stokes_study::parse_study(&case, &text, &set)?;
                 let estimate = app::stokes_study::ensure_fits(&study)?;
                 let memory = app::memory::describe(estimate, app::memory::available_bytes());
@@ -156,7 +166,9 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                 )
             };
             app::console::print(&resolved)?;
-            app::console::warn(&memory);
+            if !memory.is_empty() {
+                app::console::warn(&memory);
+            }
             Ok(())
         }
         Command::Status { dir } => {
@@ -213,7 +225,10 @@ fn dispatch(command: Command) -> Result<(), AppError> {
         Command::Convergence { case, out, set } => {
             let text = read_case(&case)?;
             if app::stokes_study::is_stokes_study(&text) {
-                app::stokes_study::stokes_convergence(&case, &text, &set, out)?;
+                match app::stokes_study::parse_cube_study(&case, &text, &set)? {
+                    Some(c) => app::stokes_study::cube_convergence(&case, &c, out)?,
+                    None => app::stokes_study::stokes_convergence(&case, &text, &set, out)?,
+                };
                 return Ok(());
             }
             if let Some(c) = app::config::load_case_3d(&case, &text, &set)? {
@@ -248,12 +263,11 @@ fn refuse_3d(
     set: &[String],
     what: &str,
 ) -> Result<(), AppError> {
-    if let Some(c) = app::config::load_case_3d(case, text, set)? {
+    if app::config::load_case_3d(case, text, set)?.is_some() {
         return Err(AppError::Input(format!(
-            "{}: 3D {what} are not available yet (model = {:?}); pmflow convergence {} runs its \
+            "{}: 3D {what} are not available yet; pmflow convergence {} runs its \
              3D refinement study",
             case.display(),
-            c.model,
             case.display()
         )));
     }

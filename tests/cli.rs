@@ -284,3 +284,193 @@ fn pulse_run_writes_diagnostics() {
         &["not empty", "--force"],
     );
 }
+
+const PULSE_3D: &str = include_str!("../cases/pulse_3d.toml");
+const STOKES_3D: &str = include_str!("../cases/stokes_mms_3d.toml");
+
+/// Runs `pmflow convergence` on a shipped case with overrides; the rows of its CSV after
+/// checking that the header is `columns`.
+fn convergence_rows(case: &str, tag: &str, sets: &[&str], columns: &[&str]) -> Vec<Vec<f64>> {
+    let out_dir = temp_dir(tag);
+    let mut cmd = pmflow();
+    cmd.arg("convergence").arg(case).arg("--out").arg(&out_dir);
+    for s in sets {
+        cmd.arg("--set").arg(s);
+    }
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(out_dir.join("convergence.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some(columns.join(",").as_str()));
+    lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// The 3D pulse study at reduced size (2³ and 4³ cubes, t = 0.4): the 2D study's columns,
+/// eq. (14) and the global mass at round-off, errors falling with the mesh.
+#[test]
+fn pulse_3d_convergence_writes_the_2d_columns_and_conserves() {
+    let rows = convergence_rows(
+        "cases/pulse_3d.toml",
+        "pulse3d",
+        &[
+            "mesh.cells=[2,2,2]",
+            "particles.lattice=[10,10,10]",
+            "time.t_end=0.4",
+            "convergence.levels=2",
+        ],
+        &pmflow::app::scalar::CONVERGENCE_COLUMNS,
+    );
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert!(r[6] <= 1e-13, "eq. (14) residual {r:?}");
+        assert!(r[7] <= 1e-14, "mass error {r:?}");
+    }
+    assert_eq!((rows[1][0], rows[1][1], rows[1][3]), (1.0, 384.0, 8000.0));
+    assert!(rows[1][5] > 0.5, "k = 1 rate {:?}", rows[1]);
+    assert!(rows[3][5] > 1.5, "k = 2 rate {:?}", rows[3]);
+}
+
+/// The 3D Stokes study at reduced size (2³ and 4³ cubes): the 2D study's columns, pointwise
+/// divergence-free, rates rising with k.
+#[test]
+fn stokes_3d_convergence_writes_the_2d_columns_and_is_divergence_free() {
+    let rows = convergence_rows(
+        "cases/stokes_mms_3d.toml",
+        "stokes3d",
+        &["mesh.cells=[2,4]"],
+        &pmflow::app::stokes_study::ConvergenceRow::COLUMNS,
+    );
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert!(r[6] <= 1e-12 && r[7] <= 1e-12, "div, jump {r:?}");
+    }
+    assert_eq!((rows[1][0], rows[1][1]), (1.0, 384.0));
+    assert!(
+        rows[3][3] > 2.0 && rows[3][5] > 1.5,
+        "k = 2 rates {:?}",
+        rows[3]
+    );
+}
+
+#[test]
+fn bad_3d_cases_exit_2_naming_the_key() {
+    let dir = temp_dir("bad3d");
+    let domain = "domain = [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]";
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "mixed.toml",
+            PULSE_3D.replace(domain, "domain = [[0.0, 0.0, 0.0], [1.0, 1.0]]"),
+            vec!["mixed.toml", "mesh.domain"],
+        ),
+        (
+            "cells2.toml",
+            PULSE_3D.replace("cells = [3, 3, 3]", "cells = [3, 3]"),
+            vec!["mesh.cells"],
+        ),
+        (
+            "cells0.toml",
+            PULSE_3D.replace("cells = [3, 3, 3]", "cells = [3, 0, 3]"),
+            vec!["mesh.cells"],
+        ),
+        (
+            "flat.toml",
+            PULSE_3D.replace(domain, "domain = [[0.0, 0.0, 1.0], [1.0, 1.0, 1.0]]"),
+            vec!["mesh.domain", "z0 < z1"],
+        ),
+        (
+            "diagonal.toml",
+            PULSE_3D.replace("[mesh]\n", "[mesh]\ndiagonal = \"right\"\n"),
+            vec!["mesh.diagonal", "6 tetrahedra"],
+        ),
+        (
+            "file.toml",
+            PULSE_3D.replace("[mesh]\n", "[mesh]\nfile = \"meshes/x.msh\"\n"),
+            vec!["mesh.file"],
+        ),
+        (
+            "two_phase.toml",
+            PULSE_3D.replace("model = \"scalar_transport\"", "model = \"two_phase\""),
+            vec!["model", "3D two-phase runs are not available yet"],
+        ),
+        (
+            "fluid.toml",
+            format!("{PULSE_3D}\n[fluid]\nrho_light = 1.0\n"),
+            vec!["`fluid`", "does not apply to a 3D case"],
+        ),
+        (
+            "axis.toml",
+            PULSE_3D.replace("periodic = [\"x\", \"y\", \"z\"]", "periodic = [\"w\"]"),
+            vec!["periodic"],
+        ),
+        (
+            "velocity.toml",
+            PULSE_3D.replace("velocity = [1.0, 1.0, 1.0]", "velocity = [1.0, 1.0]"),
+            vec!["velocity"],
+        ),
+        (
+            "lattice.toml",
+            PULSE_3D.replace("lattice = [15, 15, 15]", "lattice = [15, 15]"),
+            vec!["lattice"],
+        ),
+        (
+            "s_diagonal.toml",
+            STOKES_3D.replace(
+                "cells = [4, 8, 16]",
+                "cells = [4, 8, 16]\ndiagonal = \"right\"",
+            ),
+            vec!["mesh.diagonal"],
+        ),
+        (
+            "s_gravity.toml",
+            format!("{STOKES_3D}\ngravity = [0.0, 0.0, -1.0]\n"),
+            vec!["problem.gravity"],
+        ),
+        (
+            "s_domain.toml",
+            STOKES_3D.replace(domain, "domain = [[0.0, 0.0], [1.0, 1.0, 1.0]]"),
+            vec!["mesh.domain"],
+        ),
+    ];
+    for (name, text, must) in &cases {
+        let (code, err) = check_text(&dir, name, text, &[]);
+        assert_input_error(code, &err, must);
+    }
+    // the unit cube and the steady problem are checked when the study runs
+    for (name, text, must) in [
+        (
+            "s_variable.toml",
+            STOKES_3D.replace("kind = \"steady\"", "kind = \"variable\""),
+            vec!["problem", "steady"],
+        ),
+        (
+            "s_box.toml",
+            STOKES_3D.replace(domain, "domain = [[0.0, 0.0, 0.0], [2.0, 1.0, 1.0]]"),
+            vec!["mesh.domain", "unit cube"],
+        ),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = pmflow()
+            .args(["convergence", path.to_str().unwrap(), "--out"])
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).to_string();
+        assert_input_error(out.status.code().unwrap_or(-1), &err, &must);
+    }
+    // a 3D case is studied, not run (yet)
+    let (code, err) = common::run(&["run", "cases/pulse_3d.toml", "--out", "/nonexistent"]);
+    assert_input_error(code, &err, &["3D runs are not available yet"]);
+    let two_phase = dir.join("two_phase.toml");
+    let (code, err) = common::run(&["run", two_phase.to_str().unwrap()]);
+    assert_input_error(code, &err, &["3D two-phase runs are not available yet"]);
+    // a 3D case resolves under check
+    let (code, err) = check_text(&dir, "good.toml", PULSE_3D, &[]);
+    assert_eq!(code, 0, "{err}");
+}

@@ -16,9 +16,9 @@ use super::diagnostics::{
 };
 use super::{
     constant_field, BackwardEuler, BoundaryConditions, StokesError, StokesInputs, StokesParameters,
-    StokesSolver, StokesStatistics,
+    StokesSolution, StokesSolver, StokesStatistics,
 };
-use crate::fem::{DgField, LagrangeTriangle};
+use crate::fem::{DgField, LagrangeCell, LagrangeTriangle};
 use crate::mesh::Mesh;
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -220,22 +220,39 @@ pub fn solve_manufactured(
             )?
         }
     };
-    let wall_s = start.elapsed().as_secs_f64();
+    Ok(measure(
+        mesh,
+        solution,
+        start.elapsed().as_secs_f64(),
+        velocity,
+        pressure,
+    ))
+}
+
+/// The errors against the exact `(u, p)` and the divergence diagnostics of a solve that took
+/// `wall_s` seconds, in any dimension.
+fn measure<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    solution: StokesSolution,
+    wall_s: f64,
+    u: impl Fn([f64; D]) -> [f64; D] + Sync,
+    p: impl Fn([f64; D]) -> f64 + Sync,
+) -> ManufacturedResult {
     let leak = boundary_normal_leak(
         mesh,
         &solution.velocity,
         &solution.facet_velocity,
         &solution.facet_velocity_space,
     );
-    Ok(ManufacturedResult {
-        u_l2_error: velocity_l2_error(mesh, &solution.velocity, velocity),
-        p_l2_error: pressure_l2_error(mesh, &solution.pressure, pressure),
+    ManufacturedResult {
+        u_l2_error: velocity_l2_error(mesh, &solution.velocity, u),
+        p_l2_error: pressure_l2_error(mesh, &solution.pressure, p),
         div_u_l2: divergence_l2(mesh, &solution.velocity),
         normal_jump_max: normal_jump_max(mesh, &solution.velocity).max(),
         boundary_leak_max: leak.max(),
         wall_s,
         statistics: solution.statistics,
-    })
+    }
 }
 
 /// The manufactured solution on the unit cube (3D): the velocity `U = ∇ × (ψ, ψ, ψ)` with
@@ -243,7 +260,42 @@ pub fn solve_manufactured(
 /// vanish at 0 and 1), and the pressure `P = cos πx cos πy cos πz` (zero mean); steady, `μ = 1`:
 /// `f = ∇P − ΔU` (validation.md#hdg-stokes-manufactured-solutions).
 pub mod cube {
-    use super::{a, d2a, d3a, da, PI};
+    use super::{a, d2a, d3a, da, measure, ManufacturedResult, PI};
+    use crate::mesh::{Mesh, Tetrahedron};
+    use crate::stokes::{constant_field_on, StokesSolver};
+    use crate::stokes::{BoundaryConditions, StokesError, StokesInputs, StokesParameters};
+
+    /// Solves the steady problem (`μ = ρ = 1`, no slip on every face) on `mesh` (the unit
+    /// cube) and measures it, as [`super::solve_manufactured`] in 2D.
+    ///
+    /// # Errors
+    /// Any [`StokesError`] of the solver.
+    pub fn solve_steady(
+        mesh: &Mesh<3, Tetrahedron>,
+        params: StokesParameters,
+    ) -> Result<ManufacturedResult, StokesError> {
+        let start = std::time::Instant::now();
+        let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
+        let one = constant_field_on(mesh, 1.0);
+        let force = |x: [f64; 3]| steady_force(1.0, x);
+        let solution = solver.solve(
+            mesh,
+            &StokesInputs {
+                density: &one,
+                viscosity: &one,
+                time_step: None,
+                gravity: [0.0; 3],
+                force: Some(&force),
+            },
+        )?;
+        Ok(measure(
+            mesh,
+            solution,
+            start.elapsed().as_secs_f64(),
+            velocity,
+            pressure,
+        ))
+    }
 
     /// `a` and its first three derivatives at `s`.
     fn derivatives(s: f64) -> [f64; 4] {

@@ -251,6 +251,14 @@ pub enum StokesError {
 
 /// The constant scalar field `value` as a DG P_0 field (e.g. constant ρ or μ).
 pub fn constant_field(mesh: &Mesh, value: f64) -> DgField {
+    constant_field_on(mesh, value)
+}
+
+/// The constant `value` as a `DG P_0` field on a mesh of any dimension.
+pub fn constant_field_on<const D: usize, C: crate::mesh::ReferenceCell<D>>(
+    mesh: &Mesh<D, C>,
+    value: f64,
+) -> DgField {
     let mut f = DgField::zeros(mesh.num_cells(), 0, 1);
     f.values.iter_mut().for_each(|v| *v = value);
     f

@@ -298,3 +298,129 @@ fn invalid_combinations_name_the_key() {
     .to_string();
     assert!(e.contains("sideways") && e.contains("heavy"), "{e}");
 }
+
+const PULSE_3D: &str = r#"
+name = "pulse_3d"
+[mesh]
+domain = [[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]
+cells = [2, 3, 4]
+periodic = ["x", "z"]
+[particles]
+layout = "lattice"
+lattice = [10, 15, 20]
+[time]
+dt = 0.1
+t_end = 1.0
+[transport]
+velocity = [1.0, 0.5, 0.25]
+[convergence]
+levels = 3
+k = [1, 2]
+"#;
+
+#[test]
+fn a_3d_mesh_makes_a_3d_case() {
+    let p = Path::new("x.toml");
+    let c = load_case_3d(p, PULSE_3D, &[]).unwrap().expect("3D");
+    assert_eq!(c.mesh.cells, [2, 3, 4]);
+    assert_eq!(c.mesh.periodic_flags(), [true, false, true]);
+    assert_eq!(c.mesh.num_tetrahedra(), Some(6 * 24));
+    assert_eq!(c.num_particles(), Some(3000));
+    let r = c.refined(2, 2).unwrap();
+    assert_eq!(
+        (r.mesh.cells, r.particles.lattice),
+        ([8, 12, 16], [40, 60, 80])
+    );
+    assert_eq!((r.discretisation.k, r.time.dt), (2, 0.025));
+    // an override can make the case 3D, and a 2D case is not one
+    assert!(load_case_3d(p, PULSE, &[]).unwrap().is_none());
+    let sets = [
+        "mesh.domain=[[0.0,0.0,0.0],[1.0,1.0,1.0]]".to_string(),
+        "mesh.cells=[2,2,2]".into(),
+    ];
+    let table = raw_table(PULSE, &sets).unwrap();
+    assert_eq!(mesh_dimension(&table, true), 3);
+    // a Stokes study's cells are levels, not directions
+    let levels = toml::from_str("[mesh]\ncells = [4, 8, 16]").unwrap();
+    assert_eq!(mesh_dimension(&levels, false), 2);
+    assert_eq!(mesh_dimension(&levels, true), 3);
+}
+
+#[test]
+fn bad_3d_meshes_name_the_key() {
+    let p = Path::new("x.toml");
+    let domain = "domain = [[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]";
+    for (text, key) in [
+        (
+            PULSE_3D.replace(domain, "domain = [[0.0, 0.0], [1.0, 2.0, 3.0]]"),
+            "mesh.domain",
+        ),
+        (
+            PULSE_3D.replace(domain, "domain = [[0.0, 0.0, 0.0]]"),
+            "mesh.domain",
+        ),
+        (
+            PULSE_3D.replace(domain, "domain = [[0.0, 0.0, 0.0], [1.0, 2.0, -3.0]]"),
+            "mesh.domain",
+        ),
+        (
+            PULSE_3D.replace("cells = [2, 3, 4]", "cells = [2, 3]"),
+            "mesh.cells",
+        ),
+        (
+            PULSE_3D.replace("cells = [2, 3, 4]", "cells = [2, 3, 4, 5]"),
+            "mesh.cells",
+        ),
+        (
+            PULSE_3D.replace("cells = [2, 3, 4]", "cells = [2, 0, 4]"),
+            "mesh.cells",
+        ),
+        (
+            PULSE_3D.replace("cells = [2, 3, 4]", "cells = [2000, 2000, 2000]"),
+            "mesh.cells",
+        ),
+        (
+            PULSE_3D.replace("[mesh]", "[mesh]\ndiagonal = \"crossed\""),
+            "mesh.diagonal",
+        ),
+        (
+            PULSE_3D.replace("[mesh]", "[mesh]\nfile = \"a.msh\""),
+            "mesh.file",
+        ),
+        (
+            PULSE_3D.replace("name = \"pulse_3d\"", "name = \"x\"\nmodel = \"two_phase\""),
+            "model",
+        ),
+        (
+            format!("{PULSE_3D}[boundaries]\nleft = \"no_slip\"\n"),
+            "boundaries",
+        ),
+        (
+            PULSE_3D.replace("layout = \"lattice\"", "min_per_cell = 4"),
+            "particles.min_per_cell",
+        ),
+        (
+            PULSE_3D.replace("lattice = [10, 15, 20]", "lattice = [10, 0, 20]"),
+            "particles.lattice",
+        ),
+        (
+            PULSE_3D.replace("levels = 3", "levels = 9"),
+            "convergence.levels",
+        ),
+        (
+            PULSE_3D.replace("levels = 3", "levels = 8"),
+            "convergence.levels",
+        ),
+    ] {
+        let e = load_case_3d(p, &text, &[]).unwrap_err().to_string();
+        assert!(e.contains(key), "{key}: {e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+    // the type errors of serde name the key and the line
+    let text = PULSE_3D.replace("velocity = [1.0, 0.5, 0.25]", "velocity = [1.0, 0.5]");
+    let e = load_case_3d(p, &text, &[]).unwrap_err().to_string();
+    assert!(e.contains("velocity") && e.contains("[transport]"), "{e}");
+    let text = PULSE_3D.replace("periodic = [\"x\", \"z\"]", "periodic = [\"x\", \"w\"]");
+    let e = load_case_3d(p, &text, &[]).unwrap_err().to_string();
+    assert!(e.contains("periodic"), "{e}");
+}

@@ -17,8 +17,8 @@ mod schema;
 mod table;
 
 pub use schema::{
-    ConvergenceConfig, DiscretisationConfig, DoublingLevels, FacetVelocityKind, Levels, MeshConfig,
-    OneOrMany, ProblemConfig, ProblemKind,
+    ConvergenceConfig, CubeMeshConfig, CubeProblemConfig, CubeStudyConfig, DiscretisationConfig,
+    DoublingLevels, FacetVelocityKind, Levels, MeshConfig, OneOrMany, ProblemConfig, ProblemKind,
 };
 pub use table::{format_table, ConvergenceRow};
 
@@ -26,10 +26,10 @@ use super::config::{parse_with_overrides, ConfigError};
 use super::output::OutputDir;
 use super::AppError;
 use crate::io;
-use crate::mesh::{rectangle, MeshError};
-use crate::stokes::manufactured::solve_manufactured;
+use crate::mesh::{cuboid, rectangle, MeshError};
+use crate::stokes::manufactured::{cube, solve_manufactured, ManufacturedResult};
 use crate::stokes::{StokesError, StokesParameters};
-use schema::unit_square;
+use schema::{unit_cube, unit_square};
 use std::path::{Path, PathBuf};
 
 /// Errors of the study (shown after the case file and the key `problem`).
@@ -54,7 +54,7 @@ pub enum StudyError {
 /// levels, or a bad `k`/`α`/`Δt`; a mesh or solver error.
 pub fn run(
     config: &ConvergenceConfig,
-    mut on_row: impl FnMut(&[ConvergenceRow]),
+    on_row: impl FnMut(&[ConvergenceRow]),
 ) -> Result<Vec<ConvergenceRow>, StudyError> {
     if config.mesh.domain != unit_square() {
         return Err(StudyError::Config(format!(
@@ -62,23 +62,7 @@ pub fn run(
             config.mesh.domain
         )));
     }
-    let Some(sizes) = config.mesh.cells.sizes() else {
-        return Err(StudyError::Config(format!(
-            "mesh.cells: {:?} doubles beyond the largest size",
-            config.mesh.cells
-        )));
-    };
-    if sizes.is_empty() || sizes.contains(&0) || sizes.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(StudyError::Config(format!(
-            "mesh.cells must be a non-empty increasing list of positive sizes, got {sizes:?}"
-        )));
-    }
-    let ks = config.discretisation.k.values();
-    if ks.is_empty() || ks.iter().any(|k| !(1..=3).contains(k)) {
-        return Err(StudyError::Config(format!(
-            "discretisation.k must be in 1..=3, got {ks:?}"
-        )));
-    }
+    let (sizes, ks) = levels_and_degrees(&config.mesh.cells, &config.discretisation.k)?;
     if config.problem.kind == ProblemKind::Variable
         && (config.problem.dt.is_nan() || config.problem.dt <= 0.0)
     {
@@ -87,21 +71,117 @@ pub fn run(
             config.problem.dt
         )));
     }
+    let discretisation = &config.discretisation;
+    run_levels(
+        &sizes,
+        &ks,
+        |k, n| {
+            let mesh = rectangle(config.mesh.domain, [n, n], config.mesh.diagonal, [false; 2])?;
+            let r = solve_manufactured(
+                &mesh,
+                parameters(discretisation, k),
+                config.problem.manufactured(),
+            )?;
+            Ok((mesh.num_cells(), r))
+        },
+        on_row,
+    )
+}
+
+/// Runs the 3D study: for each `k`, each level `n`, the steady manufactured solve of
+/// `stokes::manufactured::cube` on `n³` cubes of 6 tetrahedra; rows as [`run`].
+///
+/// # Errors
+/// [`StudyError::Config`] for a domain other than the unit cube, a problem other than
+/// `steady`, bad levels or `k`; a mesh or solver error.
+pub fn run_cube(
+    config: &CubeStudyConfig,
+    on_row: impl FnMut(&[ConvergenceRow]),
+) -> Result<Vec<ConvergenceRow>, StudyError> {
+    if config.mesh.domain != unit_cube() {
+        return Err(StudyError::Config(format!(
+            "mesh.domain must be [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]] (the manufactured solution lives on the unit cube), got {:?}",
+            config.mesh.domain
+        )));
+    }
+    if config.problem.kind != ProblemKind::Steady {
+        return Err(StudyError::Config(
+            "problem.kind must be \"steady\" on the unit cube (the variable problem is 2D only)"
+                .into(),
+        ));
+    }
+    let (sizes, ks) = levels_and_degrees(&config.mesh.cells, &config.discretisation.k)?;
+    if let Some(n) = sizes.iter().find(|&&n| n > MAX_CUBES_PER_DIRECTION) {
+        return Err(StudyError::Config(format!(
+            "mesh.cells: {n} cubes per direction is beyond the {MAX_CUBES_PER_DIRECTION} a direct 3D solve is allowed here"
+        )));
+    }
+    let discretisation = &config.discretisation;
+    run_levels(
+        &sizes,
+        &ks,
+        |k, n| {
+            let mesh = cuboid(config.mesh.domain, [n; 3], [false; 3])?;
+            let r = cube::solve_steady(&mesh, parameters(discretisation, k))?;
+            Ok((mesh.num_cells(), r))
+        },
+        on_row,
+    )
+}
+
+/// Largest cubes per direction of a 3D Stokes level (`6 n³` tetrahedra, one direct solve).
+pub const MAX_CUBES_PER_DIRECTION: usize = 32;
+
+/// The Stokes parameters of degree `k` from `[discretisation]`.
+fn parameters(d: &DiscretisationConfig, k: usize) -> StokesParameters {
+    let mut params = StokesParameters::new(k).with_facet_velocity(d.facet_velocity.into());
+    if let Some(alpha) = d.alpha {
+        params.penalty = alpha;
+    }
+    params
+}
+
+/// The sizes of the levels (non-empty, positive, increasing) and the degrees (in `1..=3`).
+fn levels_and_degrees(
+    cells: &Levels,
+    k: &OneOrMany,
+) -> Result<(Vec<usize>, Vec<usize>), StudyError> {
+    let Some(sizes) = cells.sizes() else {
+        return Err(StudyError::Config(format!(
+            "mesh.cells: {cells:?} doubles beyond the largest size"
+        )));
+    };
+    if sizes.is_empty() || sizes.contains(&0) || sizes.windows(2).any(|w| w[1] <= w[0]) {
+        return Err(StudyError::Config(format!(
+            "mesh.cells must be a non-empty increasing list of positive sizes, got {sizes:?}"
+        )));
+    }
+    let ks = k.values();
+    if ks.is_empty() || ks.iter().any(|k| !(1..=3).contains(k)) {
+        return Err(StudyError::Config(format!(
+            "discretisation.k must be in 1..=3, got {ks:?}"
+        )));
+    }
+    Ok((sizes, ks))
+}
+
+/// The rows of a study in any dimension: for each `k`, each level `n`, `solve(k, n)` gives
+/// the cell count and the measured solve; `on_row` sees the rows so far after each solve.
+fn run_levels(
+    sizes: &[usize],
+    ks: &[usize],
+    mut solve: impl FnMut(usize, usize) -> Result<(usize, ManufacturedResult), StudyError>,
+    mut on_row: impl FnMut(&[ConvergenceRow]),
+) -> Result<Vec<ConvergenceRow>, StudyError> {
     let mut rows = Vec::new();
-    for &k in &ks {
+    for &k in ks {
         let mut prev_u = None;
         let mut prev_p = None;
-        for &n in &sizes {
-            let mesh = rectangle(config.mesh.domain, [n, n], config.mesh.diagonal, [false; 2])?;
-            let mut params = StokesParameters::new(k)
-                .with_facet_velocity(config.discretisation.facet_velocity.into());
-            if let Some(alpha) = config.discretisation.alpha {
-                params.penalty = alpha;
-            }
-            let r = solve_manufactured(&mesh, params, config.problem.manufactured())?;
+        for &n in sizes {
+            let (cells, r) = solve(k, n)?;
             rows.push(ConvergenceRow {
                 k,
-                cells: mesh.num_cells(),
+                cells,
                 u_l2_error: r.u_l2_error,
                 u_rate: rate(prev_u, n, r.u_l2_error),
                 p_l2_error: r.p_l2_error,
@@ -191,11 +271,71 @@ pub fn stokes_convergence(
         }));
     }
     ensure_fits(&config)?;
-    let dir_path = out.unwrap_or_else(|| Path::new("output").join(&config.name));
+    let name = config.name.clone();
+    run_and_write(path, &name, out, |on_row| run(&config, on_row))
+}
+
+/// Parses a 3D Stokes study (a `domain` corner with three entries): `None` for a 2D study
+/// (then [`parse_study`] applies, unchanged); refuses the 2D-only keys by name.
+pub fn parse_cube_study(
+    path: &Path,
+    text: &str,
+    overrides: &[String],
+) -> Result<Option<CubeStudyConfig>, AppError> {
+    use super::config::{check_box_shape, mesh_dimension, raw_table};
+    let Some(table) = raw_table(text, overrides) else {
+        return Ok(None);
+    };
+    if mesh_dimension(&table, false) != 3 {
+        return Ok(None);
+    }
+    let invalid = |key: &str, message: String| {
+        AppError::Config(ConfigError::Invalid {
+            path: path.to_path_buf(),
+            key: key.into(),
+            message,
+        })
+    };
+    check_box_shape(&table, false).map_err(|e| AppError::Config(e.in_file(path)))?;
+    let problem = table.get("problem").and_then(|p| p.as_table());
+    for key in ["dt", "gravity"] {
+        if problem.is_some_and(|p| p.contains_key(key)) {
+            return Err(invalid(
+                &format!("problem.{key}"),
+                "belongs to the 2D variable problem; the unit-cube study is steady".into(),
+            ));
+        }
+    }
+    let config: CubeStudyConfig = parse_with_overrides(path, text, overrides)?;
+    if let Err(message) = super::config::check_name(&config.name) {
+        return Err(invalid("name", message));
+    }
+    Ok(Some(config))
+}
+
+/// Runs a 3D study of `path` (see [`parse_cube_study`]); writes `convergence.csv` as
+/// [`stokes_convergence`].
+pub fn cube_convergence(
+    path: &Path,
+    config: &CubeStudyConfig,
+    out: Option<PathBuf>,
+) -> Result<Vec<ConvergenceRow>, AppError> {
+    run_and_write(path, &config.name, out, |on_row| run_cube(config, on_row))
+}
+
+/// Runs `study` with a callback that keeps `out` (default `output/<name>`)`/convergence.csv`
+/// current, then writes it and prints the table; a study error names the key `problem`.
+fn run_and_write(
+    path: &Path,
+    name: &str,
+    out: Option<PathBuf>,
+    study: impl FnOnce(&mut dyn FnMut(&[ConvergenceRow])) -> Result<Vec<ConvergenceRow>, StudyError>,
+) -> Result<Vec<ConvergenceRow>, AppError> {
+    let dir_path = out.unwrap_or_else(|| Path::new("output").join(name));
     let dir = OutputDir::for_report(&dir_path)?;
     let csv = dir.path.join("convergence.csv");
     let mut write_error = None;
-    let rows = run(&config, |rows| {
+    let rows = study(&mut |rows| {
         if write_error.is_none() {
             write_error = write_csv(&csv, rows).err();
         }

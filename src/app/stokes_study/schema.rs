@@ -175,6 +175,44 @@ impl ProblemConfig {
     }
 }
 
+/// A convergence case file on the unit cube (`cases/stokes_mms_3d.toml`): the steady
+/// manufactured solution of `stokes::manufactured::cube`, no slip on every face, on `n³` cubes
+/// of 6 tetrahedra for each level.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CubeStudyConfig {
+    /// Case name (default output folder `output/<name>`).
+    pub name: String,
+    /// Mesh sequence.
+    pub mesh: CubeMeshConfig,
+    /// Discretisation.
+    pub discretisation: DiscretisationConfig,
+    /// Manufactured problem.
+    pub problem: CubeProblemConfig,
+}
+
+/// `[mesh]` of a 3D study: the unit cube split into `n × n × n` cubes for each level.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CubeMeshConfig {
+    /// `[[0, 0, 0], [1, 1, 1]]`: the manufactured solution needs the unit cube.
+    pub domain: [[f64; 3]; 2],
+    /// Cubes per direction of each level.
+    pub cells: Levels,
+}
+
+/// `[problem]` of a 3D study: only `kind = "steady"`.
+#[derive(Clone, Debug, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct CubeProblemConfig {
+    /// Problem kind (`steady`).
+    pub kind: ProblemKind,
+}
+
+pub(super) fn unit_cube() -> [[f64; 3]; 2] {
+    [[0.0; 3], [1.0; 3]]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
