@@ -459,10 +459,7 @@ pub fn convergence_scalar(
     config: &CaseConfig,
     on_update: impl FnMut(&[ConvergenceRow]) -> Result<(), AppError> + Send,
 ) -> Result<Vec<ConvergenceRow>, AppError> {
-    let conv = config
-        .convergence
-        .as_ref()
-        .ok_or_else(|| AppError::Input("the case has no [convergence] table (levels, k)".into()))?;
+    let conv = convergence_table(&config.convergence)?;
     if config.model != super::Model::ScalarTransport || config.transport.is_none() {
         return Err(AppError::Input(
             "a refinement study needs a scalar_transport case with [transport] (two-phase cases: use pmflow run)".into(),
@@ -491,10 +488,7 @@ pub fn convergence_scalar_3d(
     config: &Case3d,
     on_update: impl FnMut(&[ConvergenceRow]) -> Result<(), AppError> + Send,
 ) -> Result<Vec<ConvergenceRow>, AppError> {
-    let conv = config
-        .convergence
-        .as_ref()
-        .ok_or_else(|| AppError::Input("the case has no [convergence] table (levels, k)".into()))?;
+    let conv = convergence_table(&config.convergence)?;
     let level = |k: usize, level: usize| {
         config.refined(k, level).ok_or_else(|| {
             AppError::Input(format!(
@@ -520,6 +514,14 @@ pub fn convergence_scalar_3d(
         },
         on_update,
     )
+}
+
+/// The `[convergence]` table of a case, or the error that it has none.
+fn convergence_table(
+    conv: &Option<super::config::ConvergenceConfig>,
+) -> Result<&super::config::ConvergenceConfig, AppError> {
+    conv.as_ref()
+        .ok_or_else(|| AppError::Input("the case has no [convergence] table (levels, k)".into()))
 }
 
 /// Builds the scalar transport state of a 3D case, as [`build_scalar`] on tetrahedra; the

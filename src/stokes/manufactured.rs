@@ -14,9 +14,10 @@
 use super::diagnostics::{
     boundary_normal_leak, divergence_l2, normal_jump_max, pressure_l2_error, velocity_l2_error,
 };
+use super::element::StokesCell;
 use super::{
-    constant_field, BackwardEuler, BoundaryConditions, StokesError, StokesInputs, StokesParameters,
-    StokesSolution, StokesSolver, StokesStatistics,
+    constant_field_on, BackwardEuler, BoundaryConditions, StokesError, StokesInputs,
+    StokesParameters, StokesSolution, StokesSolver, StokesStatistics,
 };
 use crate::fem::{DgField, LagrangeCell, LagrangeTriangle};
 use crate::mesh::Mesh;
@@ -180,18 +181,7 @@ pub fn solve_manufactured(
     let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
     let solution = match problem {
         ManufacturedProblem::Steady => {
-            let one = constant_field(mesh, 1.0);
-            let force = |x: [f64; 2]| steady_force(1.0, x);
-            solver.solve(
-                mesh,
-                &StokesInputs {
-                    density: &one,
-                    viscosity: &one,
-                    time_step: None,
-                    gravity: [0.0, 0.0],
-                    force: Some(&force),
-                },
-            )?
+            solve_steady_with(&mut solver, mesh, &|x: [f64; 2]| steady_force(1.0, x))?
         }
         ManufacturedProblem::Variable(v) => {
             let basis = LagrangeTriangle::new(k);
@@ -220,24 +210,38 @@ pub fn solve_manufactured(
             )?
         }
     };
-    Ok(measure(
-        mesh,
-        solution,
-        start.elapsed().as_secs_f64(),
-        velocity,
-        pressure,
-    ))
+    Ok(measure(mesh, solution, start, velocity, pressure))
 }
 
-/// The errors against the exact `(u, p)` and the divergence diagnostics of a solve that took
-/// `wall_s` seconds, in any dimension.
+/// One steady solve with `ρ = μ = 1`, no gravity and the body force `force`, in any dimension.
+fn solve_steady_with<const D: usize, C: StokesCell<D>>(
+    solver: &mut StokesSolver<D, C>,
+    mesh: &Mesh<D, C>,
+    force: super::BodyForce<'_, D>,
+) -> Result<StokesSolution, StokesError> {
+    let one = constant_field_on(mesh, 1.0);
+    solver.solve(
+        mesh,
+        &StokesInputs {
+            density: &one,
+            viscosity: &one,
+            time_step: None,
+            gravity: [0.0; D],
+            force: Some(force),
+        },
+    )
+}
+
+/// The errors against the exact `(u, p)` and the divergence diagnostics of a solve set up at
+/// `start`, in any dimension.
 fn measure<const D: usize, C: LagrangeCell<D>>(
     mesh: &Mesh<D, C>,
     solution: StokesSolution,
-    wall_s: f64,
+    start: Instant,
     u: impl Fn([f64; D]) -> [f64; D] + Sync,
     p: impl Fn([f64; D]) -> f64 + Sync,
 ) -> ManufacturedResult {
+    let wall_s = start.elapsed().as_secs_f64();
     let leak = boundary_normal_leak(
         mesh,
         &solution.velocity,
@@ -260,10 +264,9 @@ fn measure<const D: usize, C: LagrangeCell<D>>(
 /// vanish at 0 and 1), and the pressure `P = cos πx cos πy cos πz` (zero mean); steady, `μ = 1`:
 /// `f = ∇P − ΔU` (validation.md#hdg-stokes-manufactured-solutions).
 pub mod cube {
-    use super::{a, d2a, d3a, da, measure, ManufacturedResult, PI};
+    use super::{a, d2a, d3a, da, measure, solve_steady_with, ManufacturedResult, PI};
     use crate::mesh::{Mesh, Tetrahedron};
-    use crate::stokes::{constant_field_on, StokesSolver};
-    use crate::stokes::{BoundaryConditions, StokesError, StokesInputs, StokesParameters};
+    use crate::stokes::{BoundaryConditions, StokesError, StokesParameters, StokesSolver};
 
     /// Solves the steady problem (`μ = ρ = 1`, no slip on every face) on `mesh` (the unit
     /// cube) and measures it, as [`super::solve_manufactured`] in 2D.
@@ -276,25 +279,8 @@ pub mod cube {
     ) -> Result<ManufacturedResult, StokesError> {
         let start = std::time::Instant::now();
         let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
-        let one = constant_field_on(mesh, 1.0);
-        let force = |x: [f64; 3]| steady_force(1.0, x);
-        let solution = solver.solve(
-            mesh,
-            &StokesInputs {
-                density: &one,
-                viscosity: &one,
-                time_step: None,
-                gravity: [0.0; 3],
-                force: Some(&force),
-            },
-        )?;
-        Ok(measure(
-            mesh,
-            solution,
-            start.elapsed().as_secs_f64(),
-            velocity,
-            pressure,
-        ))
+        let solution = solve_steady_with(&mut solver, mesh, &|x: [f64; 3]| steady_force(1.0, x))?;
+        Ok(measure(mesh, solution, start, velocity, pressure))
     }
 
     /// `a` and its first three derivatives at `s`.

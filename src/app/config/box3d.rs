@@ -5,7 +5,7 @@
 //! `file`, the two-phase tables) are refused by name, never ignored. 2D case files never reach
 //! this module: [`mesh_dimension`] sends them to the 2D schema unchanged.
 
-use super::validate::{check_box, fail, Check, KeyError};
+use super::validate::{check_box, check_seeding, fail, Check, KeyError};
 use super::{
     parse_with_overrides, ConfigError, ConvergenceConfig, DiscretisationConfig, InitialScalar,
     Integrator, Layout, Model, OutputConfig, ProjectionConfig, SolverConfig, TimeConfig,
@@ -145,46 +145,34 @@ impl BoxMeshConfig {
 #[serde(deny_unknown_fields)]
 pub struct BoxParticlesConfig {
     /// Seeding layout (default `random`, as in 2D).
-    #[serde(default = "default_layout")]
+    #[serde(default = "super::default_layout")]
     pub layout: Layout,
     /// Lattice points per direction (`layout = "lattice"`; default `[20, 20, 20]`).
     #[serde(default = "default_lattice")]
     pub lattice: [usize; 3],
     /// Particles per cell (`layout = "random"`; default 20).
-    #[serde(default = "default_per_cell")]
+    #[serde(default = "super::default_per_cell")]
     pub per_cell: usize,
     /// RNG seed.
-    #[serde(default = "default_seed")]
+    #[serde(default = "super::default_seed")]
     pub seed: u64,
     /// Time integrator (default `rk3`).
-    #[serde(default = "default_integrator")]
+    #[serde(default = "super::default_integrator")]
     pub advection: Integrator,
 }
 
-fn default_layout() -> Layout {
-    Layout::Random
-}
 fn default_lattice() -> [usize; 3] {
     [20; 3]
-}
-fn default_per_cell() -> usize {
-    20
-}
-fn default_seed() -> u64 {
-    1
-}
-fn default_integrator() -> Integrator {
-    Integrator::Rk3
 }
 
 impl Default for BoxParticlesConfig {
     fn default() -> Self {
         BoxParticlesConfig {
-            layout: default_layout(),
+            layout: super::default_layout(),
             lattice: default_lattice(),
-            per_cell: default_per_cell(),
-            seed: default_seed(),
-            advection: default_integrator(),
+            per_cell: super::default_per_cell(),
+            seed: super::default_seed(),
+            advection: super::default_integrator(),
         }
     }
 }
@@ -196,12 +184,8 @@ pub struct BoxTransportConfig {
     /// Constant advective velocity `a = [ax, ay, az]`.
     pub velocity: [f64; 3],
     /// Initial field: `sine_pulse` is `sin(2πx/L_x) sin(2πy/L_y) sin(2πz/L_z)`.
-    #[serde(default = "default_initial")]
+    #[serde(default = "super::default_initial")]
     pub initial: InitialScalar,
-}
-
-fn default_initial() -> InitialScalar {
-    InitialScalar::SinePulse
 }
 
 /// A scalar-transport case on a 3D box (`cases/pulse_3d.toml`).
@@ -307,28 +291,13 @@ impl Case3d {
         self.discretisation.validate()?;
         self.projection.validate()?;
         let p = &self.particles;
-        match p.layout {
-            Layout::Lattice if p.lattice.contains(&0) => {
-                return fail(
-                    "particles.lattice",
-                    format!(
-                        "needs at least one point per direction, got {:?}",
-                        p.lattice
-                    ),
-                )
-            }
-            Layout::Random if p.per_cell == 0 => {
-                return fail("particles.per_cell", "must be ≥ 1, got 0")
-            }
-            _ => {}
-        }
-        let key = match p.layout {
-            Layout::Lattice => "particles.lattice",
-            Layout::Random => "particles.per_cell",
-        };
-        if self.num_particles().is_none() {
-            return fail(key, "gives too many particles");
-        }
+        let lattice = (p.lattice.contains(&0), format!("{:?}", p.lattice));
+        check_seeding(
+            p.layout,
+            lattice,
+            p.per_cell,
+            self.num_particles().is_some(),
+        )?;
         self.time.validate()?;
         if !self.transport.velocity.iter().all(|v| v.is_finite()) {
             return fail(

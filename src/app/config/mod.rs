@@ -367,19 +367,19 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
-fn default_layout() -> Layout {
+pub(super) fn default_layout() -> Layout {
     Layout::Random
 }
 fn default_lattice() -> [usize; 2] {
     [60, 60]
 }
-fn default_per_cell() -> usize {
+pub(super) fn default_per_cell() -> usize {
     20
 }
-fn default_seed() -> u64 {
+pub(super) fn default_seed() -> u64 {
     1
 }
-fn default_integrator() -> Integrator {
+pub(super) fn default_integrator() -> Integrator {
     Integrator::Rk3
 }
 
@@ -433,7 +433,7 @@ pub struct TransportConfig {
     pub initial: InitialScalar,
 }
 
-fn default_initial() -> InitialScalar {
+pub(super) fn default_initial() -> InitialScalar {
     InitialScalar::SinePulse
 }
 

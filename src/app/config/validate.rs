@@ -335,31 +335,13 @@ impl ParticlesConfig {
     /// Seeding sizes (non-zero, the count within [`MAX_PARTICLES`] on the case's mesh) and
     /// the population bounds (two-phase only, `min ≤ max`).
     pub fn validate(&self, case: &CaseConfig) -> Check {
-        match self.layout {
-            Layout::Lattice if self.lattice[0] == 0 || self.lattice[1] == 0 => {
-                return fail(
-                    "particles.lattice",
-                    format!(
-                        "needs at least one point per direction, got {:?}",
-                        self.lattice
-                    ),
-                );
-            }
-            Layout::Random if self.per_cell == 0 => {
-                return fail("particles.per_cell", "must be ≥ 1, got 0");
-            }
-            _ => {}
-        }
-        if case.num_particles().is_none() {
-            let (key, value) = match self.layout {
-                Layout::Lattice => ("particles.lattice", format!("{:?}", self.lattice)),
-                Layout::Random => ("particles.per_cell", self.per_cell.to_string()),
-            };
-            return fail(
-                key,
-                format!("{value} gives more than {MAX_PARTICLES} particles"),
-            );
-        }
+        let lattice = (self.lattice.contains(&0), format!("{:?}", self.lattice));
+        check_seeding(
+            self.layout,
+            lattice,
+            self.per_cell,
+            case.num_particles().is_some(),
+        )?;
         let (min, max) = (self.min_per_cell, self.max_per_cell);
         if (min > 0 || max > 0) && case.model != Model::TwoPhase {
             let key = if min > 0 {
@@ -390,6 +372,41 @@ impl ParticlesConfig {
         }
         Ok(())
     }
+}
+
+/// The seeding sizes of any dimension: a lattice (`lattice`: whether a count is zero, and
+/// its text) without an empty direction, `per_cell ≥ 1`, and (`fits`) a count within
+/// [`MAX_PARTICLES`].
+pub(super) fn check_seeding(
+    layout: Layout,
+    lattice: (bool, String),
+    per_cell: usize,
+    fits: bool,
+) -> Check {
+    let (empty, text) = lattice;
+    match layout {
+        Layout::Lattice if empty => {
+            return fail(
+                "particles.lattice",
+                format!("needs at least one point per direction, got {text}"),
+            );
+        }
+        Layout::Random if per_cell == 0 => {
+            return fail("particles.per_cell", "must be ≥ 1, got 0");
+        }
+        _ => {}
+    }
+    if !fits {
+        let (key, value) = match layout {
+            Layout::Lattice => ("particles.lattice", text),
+            Layout::Random => ("particles.per_cell", per_cell.to_string()),
+        };
+        return fail(
+            key,
+            format!("{value} gives more than {MAX_PARTICLES} particles"),
+        );
+    }
+    Ok(())
 }
 
 impl TimeConfig {
