@@ -14,11 +14,12 @@
 use super::diagnostics::{
     boundary_normal_leak, divergence_l2, normal_jump_max, pressure_l2_error, velocity_l2_error,
 };
+use super::element::StokesCell;
 use super::{
-    constant_field, BackwardEuler, BoundaryConditions, StokesError, StokesInputs, StokesParameters,
-    StokesSolver, StokesStatistics,
+    constant_field_on, BackwardEuler, BoundaryConditions, StokesError, StokesInputs,
+    StokesParameters, StokesSolution, StokesSolver, StokesStatistics,
 };
-use crate::fem::{DgField, LagrangeTriangle};
+use crate::fem::{DgField, LagrangeCell, LagrangeTriangle};
 use crate::mesh::Mesh;
 use std::f64::consts::PI;
 use std::time::Instant;
@@ -180,18 +181,7 @@ pub fn solve_manufactured(
     let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
     let solution = match problem {
         ManufacturedProblem::Steady => {
-            let one = constant_field(mesh, 1.0);
-            let force = |x: [f64; 2]| steady_force(1.0, x);
-            solver.solve(
-                mesh,
-                &StokesInputs {
-                    density: &one,
-                    viscosity: &one,
-                    time_step: None,
-                    gravity: [0.0, 0.0],
-                    force: Some(&force),
-                },
-            )?
+            solve_steady_with(&mut solver, mesh, &|x: [f64; 2]| steady_force(1.0, x))?
         }
         ManufacturedProblem::Variable(v) => {
             let basis = LagrangeTriangle::new(k);
@@ -220,6 +210,37 @@ pub fn solve_manufactured(
             )?
         }
     };
+    Ok(measure(mesh, solution, start, velocity, pressure))
+}
+
+/// One steady solve with `ρ = μ = 1`, no gravity and the body force `force`, in any dimension.
+fn solve_steady_with<const D: usize, C: StokesCell<D>>(
+    solver: &mut StokesSolver<D, C>,
+    mesh: &Mesh<D, C>,
+    force: super::BodyForce<'_, D>,
+) -> Result<StokesSolution, StokesError> {
+    let one = constant_field_on(mesh, 1.0);
+    solver.solve(
+        mesh,
+        &StokesInputs {
+            density: &one,
+            viscosity: &one,
+            time_step: None,
+            gravity: [0.0; D],
+            force: Some(force),
+        },
+    )
+}
+
+/// The errors against the exact `(u, p)` and the divergence diagnostics of a solve set up at
+/// `start`, in any dimension.
+fn measure<const D: usize, C: LagrangeCell<D>>(
+    mesh: &Mesh<D, C>,
+    solution: StokesSolution,
+    start: Instant,
+    u: impl Fn([f64; D]) -> [f64; D] + Sync,
+    p: impl Fn([f64; D]) -> f64 + Sync,
+) -> ManufacturedResult {
     let wall_s = start.elapsed().as_secs_f64();
     let leak = boundary_normal_leak(
         mesh,
@@ -227,15 +248,15 @@ pub fn solve_manufactured(
         &solution.facet_velocity,
         &solution.facet_velocity_space,
     );
-    Ok(ManufacturedResult {
-        u_l2_error: velocity_l2_error(mesh, &solution.velocity, velocity),
-        p_l2_error: pressure_l2_error(mesh, &solution.pressure, pressure),
+    ManufacturedResult {
+        u_l2_error: velocity_l2_error(mesh, &solution.velocity, u),
+        p_l2_error: pressure_l2_error(mesh, &solution.pressure, p),
         div_u_l2: divergence_l2(mesh, &solution.velocity),
         normal_jump_max: normal_jump_max(mesh, &solution.velocity).max(),
         boundary_leak_max: leak.max(),
         wall_s,
         statistics: solution.statistics,
-    })
+    }
 }
 
 /// The manufactured solution on the unit cube (3D): the velocity `U = ∇ × (ψ, ψ, ψ)` with
@@ -243,7 +264,24 @@ pub fn solve_manufactured(
 /// vanish at 0 and 1), and the pressure `P = cos πx cos πy cos πz` (zero mean); steady, `μ = 1`:
 /// `f = ∇P − ΔU` (validation.md#hdg-stokes-manufactured-solutions).
 pub mod cube {
-    use super::{a, d2a, d3a, da, PI};
+    use super::{a, d2a, d3a, da, measure, solve_steady_with, ManufacturedResult, PI};
+    use crate::mesh::{Mesh, Tetrahedron};
+    use crate::stokes::{BoundaryConditions, StokesError, StokesParameters, StokesSolver};
+
+    /// Solves the steady problem (`μ = ρ = 1`, no slip on every face) on `mesh` (the unit
+    /// cube) and measures it, as [`super::solve_manufactured`] in 2D.
+    ///
+    /// # Errors
+    /// Any [`StokesError`] of the solver.
+    pub fn solve_steady(
+        mesh: &Mesh<3, Tetrahedron>,
+        params: StokesParameters,
+    ) -> Result<ManufacturedResult, StokesError> {
+        let start = std::time::Instant::now();
+        let mut solver = StokesSolver::new(mesh, params, &BoundaryConditions::no_slip())?;
+        let solution = solve_steady_with(&mut solver, mesh, &|x: [f64; 3]| steady_force(1.0, x))?;
+        Ok(measure(mesh, solution, start, velocity, pressure))
+    }
 
     /// `a` and its first three derivatives at `s`.
     fn derivatives(s: f64) -> [f64; 4] {

@@ -367,19 +367,19 @@ fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 
-fn default_layout() -> Layout {
+pub(super) fn default_layout() -> Layout {
     Layout::Random
 }
 fn default_lattice() -> [usize; 2] {
     [60, 60]
 }
-fn default_per_cell() -> usize {
+pub(super) fn default_per_cell() -> usize {
     20
 }
-fn default_seed() -> u64 {
+pub(super) fn default_seed() -> u64 {
     1
 }
-fn default_integrator() -> Integrator {
+pub(super) fn default_integrator() -> Integrator {
     Integrator::Rk3
 }
 
@@ -433,7 +433,7 @@ pub struct TransportConfig {
     pub initial: InitialScalar,
 }
 
-fn default_initial() -> InitialScalar {
+pub(super) fn default_initial() -> InitialScalar {
     InitialScalar::SinePulse
 }
 
@@ -782,12 +782,17 @@ pub struct LoadedCase {
 }
 
 mod boundaries;
+mod box3d;
 mod load;
 #[cfg(test)]
 mod tests;
 mod validate;
 
 use boundaries::check_boundaries;
+pub use box3d::{
+    check_box_shape, load_case_3d, mesh_dimension, raw_table, BoxAxis, BoxMeshConfig,
+    BoxParticlesConfig, BoxTransportConfig, Case3d, MAX_TETRAHEDRA,
+};
 pub use load::{load_case, parse_case, parse_with_overrides};
 pub use validate::{
     check_name, validate, Check, InitialLayout, KeyError, ModelTables, TwoPhaseTables,

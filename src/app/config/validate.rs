@@ -47,7 +47,7 @@ impl std::fmt::Display for KeyError {
 /// The result of a table's checks.
 pub type Check = Result<(), KeyError>;
 
-fn fail(key: &str, message: impl Into<String>) -> Check {
+pub(super) fn fail(key: &str, message: impl Into<String>) -> Check {
     Err(KeyError::new(key, message))
 }
 
@@ -245,41 +245,69 @@ impl MeshConfig {
                 "is required (or give mesh.file = \"a Gmsh .msh file\")",
             );
         };
-        let [[x0, y0], [x1, y1]] = domain;
-        if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
+        check_box(domain, cells, MAX_RECTANGLES, "rectangles")
+    }
+}
+
+/// A structured box `domain = [lo, hi]` split into `cells` boxes per direction: finite
+/// corners with `lo < hi`, at least one cell per direction, at most `max_cells` cells
+/// (`unit` names them) of a width the coordinates resolve.
+pub(super) fn check_box<const D: usize>(
+    domain: [[f64; D]; 2],
+    cells: [usize; D],
+    max_cells: usize,
+    unit: &str,
+) -> Check {
+    const AXES: [&str; 3] = ["x", "y", "z"];
+    let [lo, hi] = domain;
+    if !lo.iter().chain(&hi).all(|v| v.is_finite()) || !(0..D).all(|i| hi[i] > lo[i]) {
+        let corner = |c: &str| {
+            let v: Vec<String> = AXES[..D].iter().map(|a| format!("{a}{c}")).collect();
+            format!("[{}]", v.join(", "))
+        };
+        let order: Vec<String> = AXES[..D].iter().map(|a| format!("{a}0 < {a}1")).collect();
+        let order = match order.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+            _ => order.join(""),
+        };
+        return fail(
+            "mesh.domain",
+            format!(
+                "must be [{}, {}] with {order}, got {domain:?}",
+                corner("0"),
+                corner("1")
+            ),
+        );
+    }
+    if cells.contains(&0) {
+        return fail(
+            "mesh.cells",
+            format!("needs at least one cell per direction, got {cells:?}"),
+        );
+    }
+    let count = cells.iter().try_fold(1usize, |n, &c| n.checked_mul(c));
+    if !count.is_some_and(|r| r <= max_cells) {
+        return fail(
+            "mesh.cells",
+            format!("{cells:?} is too large (at most {max_cells} {unit})"),
+        );
+    }
+    // a domain whose cells the coordinates cannot resolve (or whose size overflows)
+    for i in 0..D {
+        let (lo, hi, n) = (lo[i], hi[i], cells[i]);
+        let h = (hi - lo) / n as f64;
+        if !(h.is_normal() && h > 1e-12 * lo.abs().max(hi.abs())) {
             return fail(
                 "mesh.domain",
-                format!("must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {domain:?}"),
+                format!(
+                    "the {} extent [{lo:e}, {hi:e}] over {n} cells gives cells of width \
+                     {h:e}, which floating point cannot resolve",
+                    AXES[i]
+                ),
             );
         }
-        if cells[0] == 0 || cells[1] == 0 {
-            return fail(
-                "mesh.cells",
-                format!("needs at least one cell per direction, got {cells:?}"),
-            );
-        }
-        let rectangles = cells[0].checked_mul(cells[1]);
-        if self.num_triangles().is_none() || !rectangles.is_some_and(|r| r <= MAX_RECTANGLES) {
-            return fail(
-                "mesh.cells",
-                format!("{cells:?} is too large (at most {MAX_RECTANGLES} rectangles)"),
-            );
-        }
-        // a domain whose cells the coordinates cannot resolve (or whose size overflows)
-        for (axis, (lo, hi, n)) in [("x", (x0, x1, cells[0])), ("y", (y0, y1, cells[1]))] {
-            let h = (hi - lo) / n as f64;
-            if !(h.is_normal() && h > 1e-12 * lo.abs().max(hi.abs())) {
-                return fail(
-                    "mesh.domain",
-                    format!(
-                        "the {axis} extent [{lo:e}, {hi:e}] over {n} cells gives cells of width \
-                         {h:e}, which floating point cannot resolve"
-                    ),
-                );
-            }
-        }
-        Ok(())
     }
+    Ok(())
 }
 
 impl DiscretisationConfig {
@@ -307,31 +335,13 @@ impl ParticlesConfig {
     /// Seeding sizes (non-zero, the count within [`MAX_PARTICLES`] on the case's mesh) and
     /// the population bounds (two-phase only, `min ≤ max`).
     pub fn validate(&self, case: &CaseConfig) -> Check {
-        match self.layout {
-            Layout::Lattice if self.lattice[0] == 0 || self.lattice[1] == 0 => {
-                return fail(
-                    "particles.lattice",
-                    format!(
-                        "needs at least one point per direction, got {:?}",
-                        self.lattice
-                    ),
-                );
-            }
-            Layout::Random if self.per_cell == 0 => {
-                return fail("particles.per_cell", "must be ≥ 1, got 0");
-            }
-            _ => {}
-        }
-        if case.num_particles().is_none() {
-            let (key, value) = match self.layout {
-                Layout::Lattice => ("particles.lattice", format!("{:?}", self.lattice)),
-                Layout::Random => ("particles.per_cell", self.per_cell.to_string()),
-            };
-            return fail(
-                key,
-                format!("{value} gives more than {MAX_PARTICLES} particles"),
-            );
-        }
+        let lattice = (self.lattice.contains(&0), format!("{:?}", self.lattice));
+        check_seeding(
+            self.layout,
+            lattice,
+            self.per_cell,
+            case.num_particles().is_some(),
+        )?;
         let (min, max) = (self.min_per_cell, self.max_per_cell);
         if (min > 0 || max > 0) && case.model != Model::TwoPhase {
             let key = if min > 0 {
@@ -362,6 +372,41 @@ impl ParticlesConfig {
         }
         Ok(())
     }
+}
+
+/// The seeding sizes of any dimension: a lattice (`lattice`: whether a count is zero, and
+/// its text) without an empty direction, `per_cell ≥ 1`, and (`fits`) a count within
+/// [`MAX_PARTICLES`].
+pub(super) fn check_seeding(
+    layout: Layout,
+    lattice: (bool, String),
+    per_cell: usize,
+    fits: bool,
+) -> Check {
+    let (empty, text) = lattice;
+    match layout {
+        Layout::Lattice if empty => {
+            return fail(
+                "particles.lattice",
+                format!("needs at least one point per direction, got {text}"),
+            );
+        }
+        Layout::Random if per_cell == 0 => {
+            return fail("particles.per_cell", "must be ≥ 1, got 0");
+        }
+        _ => {}
+    }
+    if !fits {
+        let (key, value) = match layout {
+            Layout::Lattice => ("particles.lattice", text),
+            Layout::Random => ("particles.per_cell", per_cell.to_string()),
+        };
+        return fail(
+            key,
+            format!("{value} gives more than {MAX_PARTICLES} particles"),
+        );
+    }
+    Ok(())
 }
 
 impl TimeConfig {
@@ -536,8 +581,8 @@ impl StokesConfig {
 }
 
 impl ConvergenceConfig {
-    /// 2–8 levels of a structured mesh whose finest level fits, orders 1–3.
-    pub fn validate(&self, case: &CaseConfig) -> Check {
+    /// 2–8 levels, orders 1–3 (the checks of any dimension).
+    pub fn validate_levels(&self) -> Check {
         if self.levels < 2 || self.levels > 8 {
             return fail(
                 "convergence.levels",
@@ -550,6 +595,12 @@ impl ConvergenceConfig {
                 format!("must be a non-empty list of 1, 2, 3, got {:?}", self.k),
             );
         }
+        Ok(())
+    }
+
+    /// 2–8 levels of a structured mesh whose finest level fits, orders 1–3.
+    pub fn validate(&self, case: &CaseConfig) -> Check {
+        self.validate_levels()?;
         if case.mesh.file.is_some() {
             return fail(
                 "convergence",
