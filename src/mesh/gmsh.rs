@@ -14,20 +14,20 @@
 //!   and otherwise assumes that they follow the block order, which the format does not promise.
 //!
 //! What is kept and what is ignored (the 3D reader in brackets):
-//! * the cells: triangles, type 2, of every surface [tetrahedra, type 4, of every volume]; a
-//!   cell's tag is the physical tag of its surface [volume], or 0 when that belongs to no
+//! * the cells: triangles, type 2, of every surface \[tetrahedra, type 4, of every volume\]; a
+//!   cell's tag is the physical tag of its surface \[volume\], or 0 when that belongs to no
 //!   physical group;
-//! * the facets: lines, type 1, of curves [triangles, type 2, of surfaces] that belong to a
+//! * the facets: lines, type 1, of curves \[triangles, type 2, of surfaces\] that belong to a
 //!   physical group, as tagged facets (on the boundary or inside, e.g. an interface); facet
-//!   elements of other curves [surfaces] are ignored, and so are elements of lower dimension
-//!   (points, type 15 [and lines]) and physical points (which need no name);
+//!   elements of other curves \[surfaces\] are ignored, and so are elements of lower dimension
+//!   (points, type 15 \[and lines\]) and physical points (which need no name);
 //! * only the nodes used by the cells, renumbered `0..n` in the order of `$Nodes`.
 //!
 //! Everything else is refused with a [`GmshError`] that names the file and the section:
 //! element types other than the linear cell type among the elements of the mesh's dimension
-//! (e.g. quadrangles, second-order triangles [hexahedra, prisms, second-order tetrahedra]),
+//! (e.g. quadrangles, second-order triangles \[hexahedra, prisms, second-order tetrahedra\]),
 //! elements of a higher dimension (tetrahedra in a 2D read), facet elements of higher order on
-//! a physical curve [surface], physical groups (of dimension 1 to 3) without a name, entities
+//! a physical curve \[surface\], physical groups (of dimension 1 to 3) without a name, entities
 //! in two physical groups, degenerate cells (`|D! measure| ≤ 1e-12 · (longest edge)^D`),
 //! overlapping cells (two on the same side of their common facet: a folded or inverted cell),
 //! facets shared by more than two cells, tagged facet elements that are not facets of the
