@@ -434,6 +434,106 @@ mod tests {
     use crate::mesh::{rectangle, Diagonal};
     use crate::particles::seed;
 
+    /// Condenses cell `c` (advection `a`, `Δt = 0.1`, `∫ψ* = 0.7`) and asserts a symmetric
+    /// condensed matrix and the conservation row `G·ψ + Δt H ψ̄ = ∫ψ*` of the back
+    /// substitution for an arbitrary facet vector; then that the cell without particles is an
+    /// [`ProjectionError::EmptyCell`].
+    fn assert_conservation_row<const D: usize, C: LagrangeCell<D>>(
+        tables: &KernelTables<D, C>,
+        mesh: &Mesh<D, C>,
+        view: &ParticleView<D>,
+        c: usize,
+        a: [f64; D],
+        k: usize,
+    ) {
+        let (dt, old) = (0.1, [0.7]);
+        let (ct, ft) = (tables.cell, tables.facet);
+        let (n, m, nq) = (tables.basis.dim(), ft.num_facet_basis, ft.num_points());
+        let nfd = C::NUM_FACETS * m;
+        let (geo, facets) = (mesh.cell_geometry(c), mesh.facet_geometry(c));
+        let mut fixed = vec![f64::NAN; n * n + n * nfd + nfd * nfd];
+        fixed_terms(tables, geo, facets, (1e-6, 0.5), &mut fixed);
+        let mut unit = vec![0.0; n];
+        for q in 0..ct.num_points() {
+            for i in 0..n {
+                unit[i] += ct.weight(q, geo) * ct.phi_at(q)[i];
+            }
+        }
+        let mut flux = vec![0.0; C::NUM_FACETS * nq];
+        for (j, fg) in facets.as_ref().iter().enumerate() {
+            for q in 0..nq {
+                flux[j * nq + q] = dot_d(a, fg.normal);
+            }
+        }
+        let mut cell = CellData {
+            mesh,
+            index: c,
+            particles: view,
+            fixed: &fixed,
+            unit_weights: &unit,
+            flux: &flux,
+            old_integrals: &old,
+        };
+        let params = KernelParameters {
+            dt,
+            cell_weight: None,
+        };
+        let mut sc = vec![f64::NAN; nfd * nfd];
+        let mut sr = vec![f64::NAN; nfd];
+        let mut y = vec![f64::NAN; (n + 1) * nfd];
+        let mut z = vec![f64::NAN; n + 1];
+        let out = CondensedCell {
+            matrix: &mut sc,
+            rhs: &mut sr,
+            y: &mut y,
+            z: &mut z,
+        };
+        let mut scratch = Scratch::default();
+        condensed_cell(tables, &cell, &params, &mut scratch, out).expect("kernel");
+        let scale = sc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for r in 0..nfd {
+            for s in 0..nfd {
+                let d = (sc[r * nfd + s] - sc[s * nfd + r]).abs();
+                assert!(d <= 1e-12 * scale, "k {k}: asymmetry {d:e}");
+            }
+        }
+        let facet: Vec<f64> = (0..nfd).map(|r| (0.37 * r as f64).sin()).collect();
+        let mut row = 0.0;
+        for i in 0..n {
+            let mut v = z[i];
+            for col in 0..nfd {
+                v -= y[i * nfd + col] * facet[col];
+            }
+            row += unit[i] * v;
+        }
+        for (j, fg) in facets.as_ref().iter().enumerate() {
+            for q in 0..nq {
+                let fphi = ft.facet_phi(q);
+                for r in 0..m {
+                    row += dt * ft.weight(q, fg) * flux[j * nq + q] * fphi[r] * facet[j * m + r];
+                }
+            }
+        }
+        assert!((row - old[0]).abs() <= 1e-12, "k {k}: {row} vs {}", old[0]);
+        // the same cell without particles
+        let offsets: Vec<u32> = view.offsets.iter().map(|_| 0).collect();
+        let empty = ParticleView {
+            offsets: &offsets,
+            ..*view
+        };
+        cell.particles = &empty;
+        let out = CondensedCell {
+            matrix: &mut sc,
+            rhs: &mut sr,
+            y: &mut y,
+            z: &mut z,
+        };
+        assert!(matches!(
+            condensed_cell(tables, &cell, &params, &mut scratch, out),
+            Err(ProjectionError::EmptyCell { cell }) if cell == c
+        ));
+    }
+
     /// The kernel on its own, on one cell of a small mesh and k = 1, 2, 3: the condensed matrix
     /// is symmetric, and for any facet vector `ψ̄` the back substitution `[ψ; λ] = z − Y ψ̄`
     /// satisfies the cell's conservation row `G·ψ + Δt H ψ̄ = ∫ψ*` to round-off
@@ -460,7 +560,7 @@ mod tests {
             values: particles.property(id),
             dim: 1,
         };
-        let (c, dt, old) = (3, 0.1, [0.7]);
+        let c = 3;
         for k in 1..=3 {
             let basis = LagrangeTriangle::new(k);
             let ct = CellTables::new(&basis, 3 * k);
@@ -470,99 +570,14 @@ mod tests {
                 cell: &ct,
                 facet: &ft,
             };
-            let (n, m, nq) = (basis.dim(), k + 1, ft.num_points());
-            let nfd = 3 * m;
-            let (geo, facets) = (mesh.cell_geometry(c), mesh.facet_geometry(c));
-            let mut fixed = vec![f64::NAN; n * n + n * nfd + nfd * nfd];
-            fixed_terms(&tables, geo, facets, (1e-6, 0.5), &mut fixed);
-            let mut unit = vec![0.0; n];
-            for q in 0..ct.num_points() {
-                for i in 0..n {
-                    unit[i] += ct.weight(q, geo) * ct.phi_at(q)[i];
-                }
-            }
-            // a·n of a = (1, 0.5)
-            let mut flux = vec![0.0; 3 * nq];
-            for (j, fg) in facets.iter().enumerate() {
-                for q in 0..nq {
-                    flux[j * nq + q] = fg.normal[0] + 0.5 * fg.normal[1];
-                }
-            }
-            let mut cell = CellData {
-                mesh: &mesh,
-                index: c,
-                particles: &view,
-                fixed: &fixed,
-                unit_weights: &unit,
-                flux: &flux,
-                old_integrals: &old,
-            };
-            let params = KernelParameters {
-                dt,
-                cell_weight: None,
-            };
-            let mut sc = vec![f64::NAN; nfd * nfd];
-            let mut sr = vec![f64::NAN; nfd];
-            let mut y = vec![f64::NAN; (n + 1) * nfd];
-            let mut z = vec![f64::NAN; n + 1];
-            let out = CondensedCell {
-                matrix: &mut sc,
-                rhs: &mut sr,
-                y: &mut y,
-                z: &mut z,
-            };
-            let mut scratch = Scratch::default();
-            condensed_cell(&tables, &cell, &params, &mut scratch, out).expect("kernel");
-            let scale = sc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            for r in 0..nfd {
-                for s in 0..nfd {
-                    let d = (sc[r * nfd + s] - sc[s * nfd + r]).abs();
-                    assert!(d <= 1e-12 * scale, "k {k}: asymmetry {d:e}");
-                }
-            }
-            let facet: Vec<f64> = (0..nfd).map(|r| (0.37 * r as f64).sin()).collect();
-            let mut row = 0.0;
-            for i in 0..n {
-                let mut v = z[i];
-                for col in 0..nfd {
-                    v -= y[i * nfd + col] * facet[col];
-                }
-                row += unit[i] * v;
-            }
-            for (j, fg) in facets.iter().enumerate() {
-                for q in 0..nq {
-                    let fphi = ft.facet_phi(q);
-                    for r in 0..m {
-                        row +=
-                            dt * ft.weight(q, fg) * flux[j * nq + q] * fphi[r] * facet[j * m + r];
-                    }
-                }
-            }
-            assert!((row - old[0]).abs() <= 1e-12, "k {k}: {row} vs {}", old[0]);
-            // the same cell without particles
-            let offsets: Vec<u32> = view.offsets.iter().map(|_| 0).collect();
-            let empty = ParticleView {
-                offsets: &offsets,
-                ..view
-            };
-            cell.particles = &empty;
-            let out = CondensedCell {
-                matrix: &mut sc,
-                rhs: &mut sr,
-                y: &mut y,
-                z: &mut z,
-            };
-            assert!(matches!(
-                condensed_cell(&tables, &cell, &params, &mut scratch, out),
-                Err(ProjectionError::EmptyCell { cell: 3 })
-            ));
+            assert_conservation_row(&tables, &mesh, &view, c, [1.0, 0.5], k);
         }
     }
 
     /// The 3D twin of [`condensed_cell_keeps_the_conservation_row`] on one tetrahedron of a
     /// periodic box, k = 1, 2, 3 (k = 1: the compile-time-size path; k = 3: 20 basis
     /// functions, the large work arrays): symmetric condensed matrix, and the conservation row
-    /// `G·ψ + Δt H ψ̄ = ∫ψ*` of the back substitution for an arbitrary facet vector.
+    /// `G·ψ + Δt H ψ̄ = ∫ψ*` for an arbitrary facet vector, and the empty-cell error.
     #[test]
     fn condensed_cell_keeps_the_conservation_row_on_tetrahedra() {
         use crate::fem::LagrangeTetrahedron;
@@ -581,7 +596,7 @@ mod tests {
             values: particles.property(id),
             dim: 1,
         };
-        let (c, dt, old) = (5, 0.1, [0.7]);
+        let c = 5;
         for k in 1..=3 {
             let basis = LagrangeTetrahedron::new(k);
             let ct = CellTables::new(&basis, 3 * k);
@@ -592,75 +607,7 @@ mod tests {
                 cell: &ct,
                 facet: &ft,
             };
-            let (n, m, nq) = (basis.dim(), ft.num_facet_basis, ft.num_points());
-            let nfd = 4 * m;
-            let (geo, facets) = (mesh.cell_geometry(c), mesh.facet_geometry(c));
-            let mut fixed = vec![f64::NAN; n * n + n * nfd + nfd * nfd];
-            fixed_terms(&tables, geo, facets, (1e-6, 0.5), &mut fixed);
-            let mut unit = vec![0.0; n];
-            for q in 0..ct.num_points() {
-                for i in 0..n {
-                    unit[i] += ct.weight(q, geo) * ct.phi_at(q)[i];
-                }
-            }
-            // a·n of a = (1, 0.5, −0.25)
-            let mut flux = vec![0.0; 4 * nq];
-            for (j, fg) in facets.iter().enumerate() {
-                for q in 0..nq {
-                    flux[j * nq + q] = dot_d([1.0, 0.5, -0.25], fg.normal);
-                }
-            }
-            let cell = CellData {
-                mesh: &mesh,
-                index: c,
-                particles: &view,
-                fixed: &fixed,
-                unit_weights: &unit,
-                flux: &flux,
-                old_integrals: &old,
-            };
-            let params = KernelParameters {
-                dt,
-                cell_weight: None,
-            };
-            let mut sc = vec![f64::NAN; nfd * nfd];
-            let mut sr = vec![f64::NAN; nfd];
-            let mut y = vec![f64::NAN; (n + 1) * nfd];
-            let mut z = vec![f64::NAN; n + 1];
-            let out = CondensedCell {
-                matrix: &mut sc,
-                rhs: &mut sr,
-                y: &mut y,
-                z: &mut z,
-            };
-            let mut scratch = Scratch::default();
-            condensed_cell(&tables, &cell, &params, &mut scratch, out).expect("kernel");
-            let scale = sc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            for r in 0..nfd {
-                for s in 0..nfd {
-                    let d = (sc[r * nfd + s] - sc[s * nfd + r]).abs();
-                    assert!(d <= 1e-12 * scale, "k {k}: asymmetry {d:e}");
-                }
-            }
-            let facet: Vec<f64> = (0..nfd).map(|r| (0.37 * r as f64).sin()).collect();
-            let mut row = 0.0;
-            for i in 0..n {
-                let mut v = z[i];
-                for col in 0..nfd {
-                    v -= y[i * nfd + col] * facet[col];
-                }
-                row += unit[i] * v;
-            }
-            for (j, fg) in facets.iter().enumerate() {
-                for q in 0..nq {
-                    let fphi = ft.facet_phi(q);
-                    for r in 0..m {
-                        row +=
-                            dt * ft.weight(q, fg) * flux[j * nq + q] * fphi[r] * facet[j * m + r];
-                    }
-                }
-            }
-            assert!((row - old[0]).abs() <= 1e-12, "k {k}: {row} vs {}", old[0]);
+            assert_conservation_row(&tables, &mesh, &view, c, [1.0, 0.5, -0.25], k);
         }
     }
 
