@@ -156,7 +156,13 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                 let memory = app::memory::describe(estimate, app::memory::available_bytes());
                 (toml::to_string(&study).expect("serialisable"), memory)
             } else if let Some(c) = app::config::load_case_3d(&case, &text, &set)? {
-                (toml::to_string(&c).expect("serialisable"), String::new())
+                let memory = if c.model == Model::TwoPhase {
+                    let estimate = app::memory::ensure_fits_3d(&c)?;
+                    app::memory::describe(estimate, app::memory::available_bytes())
+                } else {
+                    String::new()
+                };
+                (toml::to_string(&c).expect("serialisable"), memory)
             } else {
                 let loaded = app::load_case(&case, &set)?;
                 let memory = app::memory::check_report(&loaded.config)?;
@@ -191,10 +197,21 @@ fn dispatch(command: Command) -> Result<(), AppError> {
                     case.display()
                 )));
             }
-            refuse_3d(&case, &text, &set, "runs")?;
+            let opts = RunOptions { out, quiet, force };
+            if let Some(c) = app::config::load_case_3d(&case, &text, &set)? {
+                if c.model != Model::TwoPhase {
+                    return Err(AppError::Input(format!(
+                        "{}: a 3D scalar-transport case is a refinement study, not a run: use pmflow convergence {}",
+                        case.display(),
+                        case.display()
+                    )));
+                }
+                app::memory::ensure_fits_3d(&c)?;
+                app::two_phase::run_two_phase_3d(&case, &c, &opts, resume.as_deref())?;
+                return Ok(());
+            }
             let loaded = app::load_case(&case, &set)?;
             app::memory::ensure_fits(&loaded.config, false)?;
-            let opts = RunOptions { out, quiet, force };
             match loaded.config.model {
                 Model::ScalarTransport => {
                     app::scalar::run_scalar(&case, &loaded.config, &opts, resume.as_deref())?;
@@ -211,12 +228,16 @@ fn dispatch(command: Command) -> Result<(), AppError> {
             set,
             out,
         } => {
-            refuse_3d(&case, &read_case(&case)?, &set, "benchmarks")?;
-            let loaded = app::load_case(&case, &set)?;
             let opts = RunOptions {
                 out,
                 ..Default::default()
             };
+            if let Some(c) = app::config::load_case_3d(&case, &read_case(&case)?, &set)? {
+                let dir = app::output::OutputDir::for_report(&opts.out_dir_named(&c.name))?;
+                app::bench::bench_3d(&c, steps, &dir.path)?;
+                return Ok(());
+            }
+            let loaded = app::load_case(&case, &set)?;
             app::memory::ensure_fits(&loaded.config, false)?;
             let dir = app::output::OutputDir::for_report(&opts.out_dir(&loaded.config))?;
             app::bench::bench(&loaded.config, steps, &dir.path)?;
@@ -253,25 +274,6 @@ fn dispatch(command: Command) -> Result<(), AppError> {
             print_scalar_table(&dir.path, &rows)
         }
     }
-}
-
-/// Refuses (exit 2) the commands 3D cases do not have yet: only `convergence` and `check`
-/// take a 3D `[mesh]`.
-fn refuse_3d(
-    case: &std::path::Path,
-    text: &str,
-    set: &[String],
-    what: &str,
-) -> Result<(), AppError> {
-    if app::config::load_case_3d(case, text, set)?.is_some() {
-        return Err(AppError::Input(format!(
-            "{}: 3D {what} are not available yet; pmflow convergence {} runs its \
-             3D refinement study",
-            case.display(),
-            case.display()
-        )));
-    }
-    Ok(())
 }
 
 /// Writes `convergence.csv` of a scalar study once more and prints its table.

@@ -311,6 +311,197 @@ fn convergence_rows(case: &str, tag: &str, sets: &[&str], columns: &[&str]) -> V
         .collect()
 }
 
+const RT_3D: &str = include_str!("../cases/rayleigh_taylor_3d_coarse.toml");
+
+/// Invalid 3D two-phase cases exit 2 with one line naming the key, under `check`, `run` and
+/// `bench`, before anything is written.
+#[test]
+fn bad_3d_two_phase_cases_exit_2_naming_the_key() {
+    let dir = temp_dir("bad3dtp");
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "zeta.toml",
+            RT_3D.replace("zeta_density = 300.0", ""),
+            vec!["two_phase.zeta_density", "required"],
+        ),
+        (
+            "gravity.toml",
+            RT_3D.replace("gravity = [0.0, 0.0, -1.0]", "gravity = [0.0, -1.0]"),
+            vec!["gravity"],
+        ),
+        (
+            "side.toml",
+            RT_3D.replace("bottom = \"no_slip\"", "floor = \"no_slip\""),
+            vec!["boundaries.floor", "not a side of the box"],
+        ),
+        (
+            "periodic_side.toml",
+            RT_3D.replace("bottom = \"no_slip\"", "left = \"free_slip\""),
+            vec!["boundaries.left", "periodic in x"],
+        ),
+        (
+            "wavelength.toml",
+            RT_3D.replace("wavelength = [1.0, 1.0]", "wavelength = [1.0, 0.0]"),
+            vec!["interface.wavelength", "in y"],
+        ),
+        (
+            "amplitude.toml",
+            RT_3D.replace("amplitude = [0.05, 0.05]", "amplitude = 0.05"),
+            vec!["amplitude"],
+        ),
+        ("y0.toml", RT_3D.replace("z0 = 2.0", "y0 = 2.0"), vec!["y0"]),
+        (
+            "boxes.toml",
+            RT_3D.replace(
+                "[interface]",
+                "[initial]\nheavy_boxes = [[[0.0, 0.0, 0.0], [0.5, 0.5, 5.0]]]\n[interface]",
+            ),
+            vec!["initial"],
+        ),
+        (
+            "box_outside.toml",
+            RT_3D
+                .replace(
+                    "[interface]\nz0 = 2.0\namplitude = [0.05, 0.05]\nwavelength = [1.0, 1.0]\n",
+                    "",
+                )
+                .replace(
+                    "[two_phase]",
+                    "[initial]\nheavy_boxes = [[[0.0, 0.0, 0.0], [0.5, 0.5, 5.0]]]\n[two_phase]",
+                ),
+            vec!["initial.heavy_boxes", "not inside the domain"],
+        ),
+        (
+            "transport.toml",
+            format!("{RT_3D}\n[transport]\nvelocity = [1.0, 1.0, 1.0]\n"),
+            vec!["transport", "scalar_transport"],
+        ),
+        (
+            "per_cell.toml",
+            RT_3D.replace("per_cell = 20", "per_cell = 3"),
+            vec!["particles.per_cell", "need at least 4"],
+        ),
+        (
+            "population.toml",
+            RT_3D.replace(
+                "per_cell = 20",
+                "per_cell = 20\nmin_per_cell = 30\nmax_per_cell = 10",
+            ),
+            vec!["particles.max_per_cell"],
+        ),
+        (
+            "convergence.toml",
+            format!("{RT_3D}\n[convergence]\nlevels = 2\nk = [1]\n"),
+            vec!["convergence", "pmflow run"],
+        ),
+    ];
+    for (name, text, must) in &cases {
+        assert_ne!(text, RT_3D, "{name}: the replacement did not apply");
+        let (code, err) = check_text(&dir, name, text, &[]);
+        assert_input_error(code, &err, must);
+        let path = dir.join(name);
+        for cmd in ["run", "bench"] {
+            let out_dir = dir.join(format!("out_{cmd}_{name}"));
+            let out = pmflow()
+                .args([cmd, path.to_str().unwrap(), "--out"])
+                .arg(&out_dir)
+                .output()
+                .unwrap();
+            let err = String::from_utf8_lossy(&out.stderr).to_string();
+            assert_input_error(out.status.code().unwrap_or(-1), &err, must);
+            assert!(
+                !out_dir.exists(),
+                "{cmd} {name} wrote {}",
+                out_dir.display()
+            );
+        }
+    }
+    // the coarse case resolves under check, with its memory estimate
+    let (code, err) = check_text(&dir, "good.toml", RT_3D, &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("estimated peak memory"), "{err}");
+}
+
+/// A 3D Rayleigh–Taylor run writes the contracted folder: the 2D columns plus
+/// `mode_amplitude_y`, tetrahedral field snapshots, 3D particles and a checkpoint; each step
+/// conserves mass to round-off and is divergence-free; an interrupted-and-resumed run repeats
+/// the uninterrupted one bit for bit.
+#[test]
+fn rayleigh_taylor_3d_run_writes_the_contract_and_resumes_exactly() {
+    let dir = temp_dir("rt3d");
+    let small = [
+        "--set",
+        "mesh.cells=[3,3,12]",
+        "--set",
+        "two_phase.zeta_density=150.0",
+        "--set",
+        "output.every=2",
+        "--set",
+        "output.checkpoint_every=2",
+    ];
+    let run = |out: &Path, t_end: &str, resume: bool| {
+        let mut cmd = pmflow();
+        cmd.args(["run", "cases/rayleigh_taylor_3d_coarse.toml", "--quiet"])
+            .args(small)
+            .args(["--set", &format!("time.t_end={t_end}")]);
+        if resume {
+            cmd.arg("--resume").arg(out);
+        } else {
+            cmd.arg("--out").arg(out);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let full = dir.join("full");
+    run(&full, "0.06", false);
+    let log = std::fs::read_to_string(full.join("diagnostics.csv")).unwrap();
+    let header: Vec<&str> = log.lines().next().unwrap().split(',').collect();
+    assert_eq!(header.len(), 20);
+    assert_eq!(header[18], "mode_amplitude");
+    assert_eq!(header[19], "mode_amplitude_y");
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<f64>> = log
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 6);
+    for r in &rows {
+        assert!(r[col("mass_rel_change")].abs() <= 1e-13, "{r:?}");
+        assert!(r[col("div_u_max")] <= 1e-10, "{r:?}");
+        assert!(
+            r[col("rho_min")] >= 0.9 && r[col("rho_max")] <= 3.1,
+            "{r:?}"
+        );
+        // both modes start at the interface's 0.05 (up to the particle noise)
+        for m in ["mode_amplitude", "mode_amplitude_y"] {
+            assert!((r[col(m)] - 0.05).abs() < 0.01, "{m} {r:?}");
+        }
+        assert!(r[col("bubble_y")] > 2.0 && r[col("spike_y")] < 2.0, "{r:?}");
+    }
+    let bytes = std::fs::read(full.join("fields/fields_000006.vtu")).unwrap();
+    // the XML head (the raw appended data follows it)
+    let vtu = String::from_utf8_lossy(&bytes[..bytes.len().min(4096)]).to_string();
+    // 3 × 3 × 12 cubes of 6 tetrahedra, 4 points each
+    assert!(vtu.contains("NumberOfCells=\"648\""), "cells");
+    assert!(vtu.contains("NumberOfPoints=\"2592\""), "points");
+    assert!(full.join("particles/particles_000006.vtu").exists());
+    assert!(full.join("checkpoint").exists());
+    let summary = std::fs::read_to_string(full.join("summary.json")).unwrap();
+    assert!(summary.contains("mode_amplitude_y"), "{summary}");
+    // interrupted at t = 0.04 (checkpoint), resumed to t = 0.06
+    let part = dir.join("part");
+    run(&part, "0.04", false);
+    run(&part, "0.06", true);
+    assert_eq!(
+        common::rows_without_wall(&full),
+        common::rows_without_wall(&part)
+    );
+    // status reads a 3D folder
+    let (code, err) = common::run(&["status", full.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+}
+
 /// The 3D pulse study at reduced size (2³ and 4³ cubes, t = 0.4): the 2D study's columns,
 /// eq. (14) and the global mass at round-off, errors falling with the mesh.
 #[test]
@@ -396,12 +587,12 @@ fn bad_3d_cases_exit_2_naming_the_key() {
         (
             "two_phase.toml",
             PULSE_3D.replace("model = \"scalar_transport\"", "model = \"two_phase\""),
-            vec!["model", "3D two-phase runs are not available yet"],
+            vec!["two_phase.zeta_density", "required in a 3D two-phase case"],
         ),
         (
             "fluid.toml",
             format!("{PULSE_3D}\n[fluid]\nrho_light = 1.0\n"),
-            vec!["`fluid`", "does not apply to a 3D case"],
+            vec!["fluid"],
         ),
         (
             "axis.toml",
@@ -464,12 +655,9 @@ fn bad_3d_cases_exit_2_naming_the_key() {
         let err = String::from_utf8_lossy(&out.stderr).to_string();
         assert_input_error(out.status.code().unwrap_or(-1), &err, &must);
     }
-    // a 3D case is studied, not run (yet)
+    // a 3D scalar-transport case is studied, not run
     let (code, err) = common::run(&["run", "cases/pulse_3d.toml", "--out", "/nonexistent"]);
-    assert_input_error(code, &err, &["3D runs are not available yet"]);
-    let two_phase = dir.join("two_phase.toml");
-    let (code, err) = common::run(&["run", two_phase.to_str().unwrap()]);
-    assert_input_error(code, &err, &["3D two-phase runs are not available yet"]);
+    assert_input_error(code, &err, &["refinement study", "pmflow convergence"]);
     // a 3D case resolves under check
     let (code, err) = check_text(&dir, "good.toml", PULSE_3D, &[]);
     assert_eq!(code, 0, "{err}");

@@ -1,10 +1,11 @@
 //! `pmflow bench`: N timed steps after one warm-up step; median seconds per step of every phase
 //! (docs/design.md#bench-output), written to `DIR/bench.json` and printed as a table.
 
-use super::config::{CaseConfig, Model};
+use super::config::{Case3d, CaseConfig, Model};
 use super::diagnostics::RunDiagnostics;
-use super::two_phase::build_two_phase;
+use super::two_phase::{build_two_phase, build_two_phase_3d};
 use super::AppError;
+use crate::flow::two_phase::{FlowCell, TwoPhase};
 use crate::flow::PhaseTimes;
 use crate::io;
 use std::fmt::Write as _;
@@ -24,9 +25,9 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-/// Runs the benchmark of a two-phase case and writes `dir/bench.json`.
-pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json::Value, AppError> {
-    if config.model != Model::TwoPhase {
+/// Refuses a bench that is not of a two-phase case or has no step.
+fn check_bench(model: Model, steps: usize) -> Result<(), AppError> {
+    if model != Model::TwoPhase {
         return Err(AppError::Input(
             "pmflow bench needs a two-phase case (model = \"two_phase\")".into(),
         ));
@@ -34,10 +35,16 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
     if steps == 0 {
         return Err(AppError::Input("--steps must be ≥ 1".into()));
     }
+    Ok(())
+}
+
+/// Runs the benchmark of a two-phase case and writes `dir/bench.json`.
+pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json::Value, AppError> {
+    check_bench(config.model, steps)?;
     let estimated_peak_bytes = super::memory::ensure_fits(config, false)?;
     io::create_dir_all(dir)?;
     let t_setup = Instant::now();
-    let mut sim = build_two_phase(config)?;
+    let sim = build_two_phase(config)?;
     let diagnostics = RunDiagnostics::new(
         config
             .two_phase_tables()
@@ -45,7 +52,57 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         &sim,
     );
     let setup_s = t_setup.elapsed().as_secs_f64();
-    let dt = config.time.dt;
+    let case = BenchCase {
+        name: &config.name,
+        dt: config.time.dt,
+        steps,
+        estimated_peak_bytes,
+        setup_s,
+    };
+    bench_sim(&case, sim, &diagnostics, dir)
+}
+
+/// Runs the benchmark of a 3D two-phase case and writes `dir/bench.json`.
+pub fn bench_3d(case: &Case3d, steps: usize, dir: &Path) -> Result<serde_json::Value, AppError> {
+    check_bench(case.model, steps)?;
+    let estimated_peak_bytes = super::memory::ensure_fits_3d(case)?;
+    io::create_dir_all(dir)?;
+    let t_setup = Instant::now();
+    let sim = build_two_phase_3d(case)?;
+    let diagnostics = RunDiagnostics::new_3d(
+        case.two_phase_tables()
+            .map_err(|e| AppError::Input(e.to_string()))?,
+        &sim,
+    );
+    let setup_s = t_setup.elapsed().as_secs_f64();
+    let bc = BenchCase {
+        name: &case.name,
+        dt: case.time.dt,
+        steps,
+        estimated_peak_bytes,
+        setup_s,
+    };
+    bench_sim(&bc, sim, &diagnostics, dir)
+}
+
+/// What the bench loop needs of the case besides the simulation.
+struct BenchCase<'a> {
+    name: &'a str,
+    dt: f64,
+    steps: usize,
+    estimated_peak_bytes: u64,
+    setup_s: f64,
+}
+
+/// The bench loop of a built simulation, in any dimension.
+fn bench_sim<const D: usize, C: FlowCell<D>>(
+    case: &BenchCase<'_>,
+    mut sim: TwoPhase<D, C>,
+    diagnostics: &RunDiagnostics<D>,
+    dir: &Path,
+) -> Result<serde_json::Value, AppError> {
+    let (dt, steps, setup_s) = (case.dt, case.steps, case.setup_s);
+    let estimated_peak_bytes = case.estimated_peak_bytes;
     if std::env::var("PMFLOW_BENCH_VERBOSE").is_ok() {
         super::console::warn(&format!(
             "unknowns {:?} factor nonzeros {:?}",
@@ -98,8 +155,9 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         median(&mut v)
     };
     let [d, m, s] = sim.unknowns();
+    let [fd, fm, fs] = sim.factor_nonzeros();
     let json = serde_json::json!({
-        "case": config.name,
+        "case": case.name,
         "steps": steps,
         "cells": sim.mesh.num_cells(),
         "particles": sim.particles.len(),
@@ -116,6 +174,10 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
         "step_total": median(&mut totals),
         "peak_rss_bytes": super::progress::peak_rss_bytes(),
         "estimated_peak_bytes": estimated_peak_bytes,
+        "dimension": D,
+        "factor_nonzeros": {"density": fd, "momentum": fm, "stokes": fs},
+        "setup_s": setup_s,
+        "warm_up_step_s": warm.total(),
     });
     io::json::write_json_atomic(&dir.join("bench.json"), &json)?;
     // the table is a view of bench.json: a closed or full stdout does not fail the bench
@@ -123,9 +185,13 @@ pub fn bench(config: &CaseConfig, steps: usize, dir: &Path) -> Result<serde_json
     let _ = writeln!(
         out,
         "bench {}: {} cells, {} particles, unknowns density {d} momentum {m} stokes {s}",
-        config.name,
+        case.name,
         sim.mesh.num_cells(),
         sim.particles.len()
+    );
+    let _ = writeln!(
+        out,
+        "  factor nonzeros density {fd} momentum {fm} stokes {fs}"
     );
     let _ = writeln!(
         out,

@@ -163,8 +163,10 @@ pub fn restore_block(ck: &Checkpoint, name: &str, target: &mut [f64]) -> Result<
 }
 
 /// Particle positions and host cells as checkpoint blocks.
-pub fn particle_blocks(p: &crate::particles::Particles) -> Vec<(String, Vec<f64>)> {
-    let xs: Vec<f64> = p.x.iter().flat_map(|x| [x[0], x[1]]).collect();
+pub fn particle_blocks<const D: usize>(
+    p: &crate::particles::Particles<D>,
+) -> Vec<(String, Vec<f64>)> {
+    let xs: Vec<f64> = p.x.iter().flat_map(|x| *x).collect();
     let cells: Vec<f64> = p.cell.iter().map(|c| *c as f64).collect();
     vec![("particles.x".into(), xs), ("particles.cell".into(), cells)]
 }
@@ -172,13 +174,13 @@ pub fn particle_blocks(p: &crate::particles::Particles) -> Vec<(String, Vec<f64>
 /// Particles rebuilt from the checkpoint in the checkpointed array order (grouped by cell
 /// through the index only, so the run goes on exactly as the original did), with properties
 /// `(block name, dimension)` in that order.
-pub fn restore_particles(
+pub fn restore_particles<const D: usize>(
     ck: &Checkpoint,
     num_cells: usize,
     properties: &[(&str, usize)],
 ) -> Result<
     (
-        crate::particles::Particles,
+        crate::particles::Particles<D>,
         Vec<crate::particles::PropertyId>,
     ),
     AppError,
@@ -186,7 +188,7 @@ pub fn restore_particles(
     let xs = ck.block("particles.x")?;
     let cells = ck.block("particles.cell")?;
     let n = cells.len();
-    if Some(xs.len()) != n.checked_mul(2) {
+    if Some(xs.len()) != n.checked_mul(D) {
         return Err(bad_checkpoint("particles.x"));
     }
     if cells
@@ -198,7 +200,7 @@ pub fn restore_particles(
     let mut p = crate::particles::Particles::new(num_cells);
     let ids: Vec<_> = properties.iter().map(|(_, d)| p.add_property(*d)).collect();
     for q in 0..n {
-        p.push([xs[2 * q], xs[2 * q + 1]], cells[q] as usize);
+        p.push(std::array::from_fn(|d| xs[D * q + d]), cells[q] as usize);
     }
     for (id, (name, _)) in ids.iter().zip(properties) {
         restore_block(ck, name, p.property_mut(*id))?;

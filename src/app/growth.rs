@@ -1,12 +1,14 @@
 //! Linear growth rate of a Rayleigh–Taylor case (docs/validation.md#linear-growth-rate): run a case, record the
-//! amplitude η(t) of the cos(2πx/λ) interface mode, fit d ln η / dt over a window.
+//! amplitude η(t) of the cos(2πx/λ) interface mode (in 3D also of the cos(2πy/λ) mode), fit
+//! d ln η / dt over a window.
 
-use super::config::CaseConfig;
-use super::diagnostics::{densities, interface_mode};
-use super::two_phase::build_two_phase;
+use super::config::{BoxLayout, Case3d, CaseConfig};
+use super::diagnostics::{densities, interface_mode, InterfaceMode};
+use super::two_phase::{build_two_phase, build_two_phase_3d};
 use super::AppError;
 use crate::flow::two_phase::TwoPhase;
 use crate::flow::PhaseTimes;
+use crate::mesh::Tetrahedron;
 
 /// Linear-theory growth rate `n √(W/g)` of the seed's case (A = 0.5, Re = 256, equal ν).
 pub const LINEAR_THEORY_RATE: f64 = 1.4928;
@@ -95,4 +97,62 @@ pub fn growth_rate_with_progress(
         rate,
         window: [t0, t1],
     })
+}
+
+/// [`growth_rate`] of a 3D case: the modes `cos(2πx/λ_x)` and `cos(2πy/λ_y)` of its
+/// `[interface]`, each fitted on `[t0, t1]`; `on_step(step, steps)` after every step.
+pub fn growth_rate_3d(
+    case: &Case3d,
+    every: usize,
+    t0: f64,
+    t1: f64,
+    mut on_step: impl FnMut(usize, usize),
+) -> Result<[GrowthFit; 2], AppError> {
+    let tables = case
+        .two_phase_tables()
+        .map_err(|e| AppError::Input(e.to_string()))?;
+    let BoxLayout::Interface(interface) = tables.layout else {
+        return Err(AppError::Input(
+            "growth rate needs an [interface] table".into(),
+        ));
+    };
+    let mut sim = build_two_phase_3d(case)?;
+    let densities = densities(tables.fluid);
+    let modes = [0, 1].map(|axis| {
+        InterfaceMode::new(
+            &sim.mesh,
+            &sim.basis,
+            densities,
+            interface.wavelength[axis],
+            axis,
+            interface.heavy,
+        )
+    });
+    let sample = |sim: &TwoPhase<3, Tetrahedron>| {
+        modes
+            .each_ref()
+            .map(|m| m.amplitude(&sim.mesh, &sim.state.rho))
+    };
+    let mut time = vec![0.0];
+    let mut amplitude = vec![sample(&sim)];
+    let mut times = PhaseTimes::default();
+    let dt = case.time.dt;
+    let steps = ((t1 / dt).ceil() as usize).max(1);
+    for s in 1..=steps {
+        sim.step(dt, &mut times)?;
+        on_step(s, steps);
+        if s % every.max(1) == 0 || s == steps {
+            time.push(sim.time);
+            amplitude.push(sample(&sim));
+        }
+    }
+    Ok([0, 1].map(|axis| {
+        let eta: Vec<f64> = amplitude.iter().map(|a| a[axis]).collect();
+        GrowthFit {
+            rate: fit_rate(&time, &eta, t0, t1),
+            time: time.clone(),
+            amplitude: eta,
+            window: [t0, t1],
+        }
+    }))
 }

@@ -27,7 +27,7 @@
 //! everything allocated at once is what the peak RSS shows. Measured against `peak_rss_bytes`
 //! of `pmflow bench` (3 steps) and of runs: see benches/README.md.
 
-use super::config::{CaseConfig, FacetVelocity, Layout, Model};
+use super::config::{Case3d, CaseConfig, FacetVelocity, Layout, Model};
 use super::AppError;
 use crate::mesh::Diagonal;
 
@@ -452,6 +452,68 @@ pub fn check_report(config: &CaseConfig) -> Result<String, AppError> {
         line.push_str(&format!("; convergence study: {}", format_bytes(study)));
     }
     Ok(line)
+}
+
+/// Fitted factor fill of the 3D systems (k = 1, tetrahedral boxes, geometric nested
+/// dissection): `nnz(L) = c n^{4/3}`, `c` of the projections and of Stokes. Measured with
+/// `pmflow bench cases/rayleigh_taylor_3d.toml` (`factor_nonzeros`) on 4 × 4 × 16, 6 × 6 × 24
+/// and 8 × 8 × 32 cubes: projections `c` = 6.3, 6.2, 6.4; Stokes 10.1, 10.3, 11.1 (rising
+/// slowly, taken above the last).
+const FILL_3D: [f64; 2] = [6.4, 11.5];
+/// Bytes per tetrahedron of everything but the particles and the factors (mesh, fields, the
+/// three systems' patterns and per-cell condensed matrices and records): the peak RSS of the
+/// same benches less the itemised particles, factors and baseline, 37, 35 and 32 kB.
+const BYTES_PER_TETRAHEDRON_3D: f64 = 36_000.0;
+
+/// The estimate by part for a run of a 3D two-phase case (k = 1 fits; higher degrees scale
+/// the per-cell bytes by `dim P_k` squared and the fill by the facet unknowns).
+pub fn estimate_3d(case: &Case3d) -> MemoryEstimate {
+    let c = case.mesh.cells.map(|n| n as f64);
+    let tets = 6.0 * c[0] * c[1] * c[2];
+    let k = case.discretisation.k as f64;
+    let cell_scale = ((k + 1.0) * (k + 2.0) * (k + 3.0) / 24.0).powi(2);
+    let facet_scale = (k + 1.0) * (k + 2.0) / 6.0;
+    let particles = match case.particles.layout {
+        Layout::Lattice => case.particles.lattice.map(|n| n as f64).iter().product(),
+        Layout::Random => case.particles.per_cell as f64 * tets,
+    };
+    // position, cell, ρ, u, δu, index, sort scratch, permutation, checkpoint blocks
+    let values = 7.0;
+    let per_particle =
+        24.0 + 4.0 + 8.0 * values + 4.0 + 24.0 + 24.0 + 8.0 + 1.0 + 16.0 * (3.0 + values);
+    // facets ≈ 2 per tetrahedron, vertices ≈ 1 per cube; the projections have 3 unknowns
+    // per facet (k = 1), Stokes as many facet pressures and 3 velocity components per vertex
+    let facets = 2.0 * tets;
+    let n_projection = 3.0 * facet_scale * facets;
+    let n_stokes = 3.0 * facet_scale * facets + 3.0 * tets / 6.0;
+    let fill = |c: f64, n: f64| c * n.powf(4.0 / 3.0) * facet_scale;
+    let factor_entries = 2.0 * fill(FILL_3D[0], n_projection) + fill(FILL_3D[1], n_stokes);
+    MemoryEstimate {
+        baseline: BASELINE_BYTES,
+        particles: per_particle * particles,
+        mesh: 0.0,
+        systems: BYTES_PER_TETRAHEDRON_3D * cell_scale * tets,
+        // values, row indices of the supernodes, solve workspace
+        factors: 8.0 * 1.25 * factor_entries,
+        output: tets * (4.0 * 24.0 + 16.0 + 4.0 * 8.0 * 5.0) + 1048576.0,
+    }
+}
+
+/// Refuses (exit 2) a 3D two-phase case whose estimated peak exceeds the available memory;
+/// returns the estimate.
+pub fn ensure_fits_3d(case: &Case3d) -> Result<u64, AppError> {
+    let e = estimate_3d(case);
+    let key = if e.particles > e.systems + e.factors {
+        match case.particles.layout {
+            Layout::Lattice => "particles.lattice",
+            Layout::Random => "particles.per_cell",
+        }
+    } else {
+        "mesh.cells"
+    };
+    let estimate = e.total_bytes();
+    refuse_beyond_available(estimate, key)?;
+    Ok(estimate)
 }
 
 #[cfg(test)]

@@ -84,9 +84,14 @@ pub struct RunOptions {
 impl RunOptions {
     /// The output folder for `config`.
     pub fn out_dir(&self, config: &CaseConfig) -> std::path::PathBuf {
+        self.out_dir_named(&config.name)
+    }
+
+    /// The output folder of the case named `name`.
+    pub fn out_dir_named(&self, name: &str) -> std::path::PathBuf {
         self.out
             .clone()
-            .unwrap_or_else(|| std::path::Path::new("output").join(&config.name))
+            .unwrap_or_else(|| std::path::Path::new("output").join(name))
     }
 }
 

@@ -6,7 +6,7 @@ use super::lock::{DirLock, LOCK_FILE};
 use super::AppError;
 use crate::fem::DgField;
 use crate::io::{self, CellBlock, CsvLog, CsvValue, DataArray, PvdWriter, VtuPiece};
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, ReferenceCell};
 use crate::particles::Particles;
 use std::path::{Path, PathBuf};
 
@@ -210,43 +210,55 @@ impl Snapshots {
     }
 
     /// Writes the mesh fields (`fields/fields_<step>.vtu`, discontinuous: each cell has its own
-    /// three vertices and the vertex values of every field) and the particles with their
-    /// properties.
+    /// vertices (three per triangle, four per tetrahedron) and the vertex values of every
+    /// field) and the particles with their properties.
     #[allow(clippy::too_many_arguments)]
-    pub fn write(
+    pub fn write<const D: usize, C: ReferenceCell<D>>(
         &mut self,
         step: usize,
         time: f64,
-        mesh: &Mesh,
+        mesh: &Mesh<D, C>,
         cell_fields: &[(&str, &DgField)],
         cell_scalars: &[(&str, &[f64])],
-        particles: &Particles,
+        particles: &Particles<D>,
         particle_props: &[(&str, crate::particles::PropertyId)],
     ) -> Result<(), AppError> {
         let nc = mesh.num_cells();
-        let mut points = Vec::with_capacity(3 * nc);
-        let mut tris = Vec::with_capacity(nc);
-        for (c, cell) in mesh.cells.iter().enumerate() {
-            for &v in cell {
+        let nv = C::NUM_VERTICES;
+        let mut points = Vec::with_capacity(nv * nc);
+        for cell in &mesh.cells {
+            for &v in cell.as_ref() {
                 points.push(mesh.vertices[v as usize]);
             }
-            let b = 3 * c as u32;
-            tris.push([b, b + 1, b + 2]);
         }
-        // vertex values: the first three Lagrange nodes are the vertices
+        let corners = |c: usize| (nv * c) as u32;
+        let tris: Vec<[u32; 3]>;
+        let tets: Vec<[u32; 4]>;
+        let cells = if nv == 3 {
+            tris = (0..nc)
+                .map(|c| std::array::from_fn(|i| corners(c) + i as u32))
+                .collect();
+            CellBlock::Triangles(&tris)
+        } else {
+            tets = (0..nc)
+                .map(|c| std::array::from_fn(|i| corners(c) + i as u32))
+                .collect();
+            CellBlock::Tetrahedra(&tets)
+        };
+        // vertex values: the first Lagrange nodes are the vertices
         let vertex_values: Vec<(String, usize, Vec<f64>)> = cell_fields
             .iter()
             .map(|(name, f)| {
                 let d = f.components;
-                let mut v = Vec::with_capacity(3 * nc * d);
+                let mut v = Vec::with_capacity(nv * nc * d);
                 for c in 0..nc {
                     let vals = f.cell(c);
                     if f.degree == 0 {
-                        for _ in 0..3 {
+                        for _ in 0..nv {
                             v.extend_from_slice(&vals[..d]);
                         }
                     } else {
-                        v.extend_from_slice(&vals[..3 * d]);
+                        v.extend_from_slice(&vals[..nv * d]);
                     }
                 }
                 (name.to_string(), d, v)
@@ -257,7 +269,7 @@ impl Snapshots {
             &self.dir.join("fields").join(&name),
             &VtuPiece {
                 points: &points,
-                cells: CellBlock::Triangles(&tris),
+                cells,
                 point_data: vertex_values
                     .iter()
                     .map(|(n, d, v)| DataArray::vectors(n, *d, v))

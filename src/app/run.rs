@@ -7,7 +7,7 @@
 //! uninterrupted one exactly and its `summary.json` covers all invocations.
 
 use super::checkpoint::{fnv1a, Checkpoint};
-use super::config::CaseConfig;
+use super::config::{Case3d, CaseConfig, Model, OutputConfig, TimeConfig};
 use super::output::{self, OutputDir, Snapshots};
 use super::{AppError, RunOptions};
 use crate::flow::PhaseTimes;
@@ -63,6 +63,104 @@ pub trait Simulation {
     fn summary(&self, totals: &RunTotals, summary: &mut Map<String, Value>);
     /// The line printed at the end of a run.
     fn final_line(&self, outcome: &RunOutcome) -> String;
+}
+
+/// A case file the run loop can run: a 2D [`CaseConfig`] or a 3D [`Case3d`]. The loop writes
+/// it to `case.toml` as resolved and hashes its trajectory part to guard resumes.
+pub trait RunCase: Clone + serde::Serialize + serde::de::DeserializeOwned {
+    /// Case name (default output folder `output/<name>`).
+    fn name(&self) -> &str;
+    /// Model.
+    fn model(&self) -> Model;
+    /// `[time]`.
+    fn time(&self) -> &TimeConfig;
+    /// `[output]`.
+    fn output(&self) -> &OutputConfig;
+    /// The parts that determine the trajectory: the case without `time.t_end`, `name` and
+    /// `[output]`.
+    fn trajectory_part(&self) -> Self;
+    /// The mesh file the case reads, if any.
+    fn mesh_file(&self) -> Option<&str> {
+        None
+    }
+    /// The case as an older pmflow would have written it to `case.toml` with the same
+    /// trajectory, when that hashes differently (tried when a resume's hash does not match).
+    fn legacy_form(&self) -> Option<Self> {
+        None
+    }
+    /// The `diagnostics.csv` columns of the case.
+    fn columns(&self) -> &'static [&'static str] {
+        super::columns_of(self.model())
+    }
+}
+
+impl RunCase for CaseConfig {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn model(&self) -> Model {
+        self.model
+    }
+    fn time(&self) -> &TimeConfig {
+        &self.time
+    }
+    fn output(&self) -> &OutputConfig {
+        &self.output
+    }
+    fn trajectory_part(&self) -> Self {
+        let mut c = self.clone();
+        c.time.t_end = 0.0;
+        c.name = String::new();
+        c.output = Default::default();
+        // the ordering in effect, absent when it is the geometric one (the only one before
+        // the `ordering` key, and before Gmsh meshes defaulted to METIS): checkpoints of
+        // earlier runs that used it still match, and a Gmsh case of before the METIS default
+        // does not
+        let ordering = c.solver.ordering_for(&c.mesh);
+        c.solver.ordering =
+            (ordering != crate::linalg::Ordering::NestedDissection).then_some(ordering);
+        c
+    }
+    fn mesh_file(&self) -> Option<&str> {
+        self.mesh.file.as_deref()
+    }
+    fn legacy_form(&self) -> Option<Self> {
+        // a Gmsh case run by a pmflow of before METIS became the default ordering of Gmsh
+        // meshes: it ran the geometric one, which the case must now name to resume
+        self.solver.ordering.is_none().then(|| {
+            let mut geometric = self.clone();
+            geometric.solver.ordering = Some(crate::linalg::Ordering::NestedDissection);
+            geometric
+        })
+    }
+}
+
+impl RunCase for Case3d {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn model(&self) -> Model {
+        self.model
+    }
+    fn time(&self) -> &TimeConfig {
+        &self.time
+    }
+    fn output(&self) -> &OutputConfig {
+        &self.output
+    }
+    fn trajectory_part(&self) -> Self {
+        let mut c = self.clone();
+        c.time.t_end = 0.0;
+        c.name = String::new();
+        c.output = Default::default();
+        c
+    }
+    fn columns(&self) -> &'static [&'static str] {
+        match self.model {
+            Model::TwoPhase => &super::two_phase::TWO_PHASE_COLUMNS_3D,
+            Model::ScalarTransport => super::columns_of(self.model),
+        }
+    }
 }
 
 /// Totals over every invocation of a run, carried through the checkpoint.
@@ -184,31 +282,18 @@ pub struct RunOutcome {
 
 /// Hash of the parts of a case that determine the trajectory (everything but `time.t_end`,
 /// `name` and `[output]`), to refuse resuming a different case.
-pub fn case_hash(config: &CaseConfig) -> u64 {
+pub fn case_hash<C: RunCase>(config: &C) -> u64 {
     fnv1a(
-        toml::to_string(&trajectory_part(config))
+        toml::to_string(&config.trajectory_part())
             .expect("serialisable")
             .as_bytes(),
     )
 }
 
-fn trajectory_part(config: &CaseConfig) -> CaseConfig {
-    let mut c = config.clone();
-    c.time.t_end = 0.0;
-    c.name = String::new();
-    c.output = Default::default();
-    // the ordering in effect, absent when it is the geometric one (the only one before the
-    // `ordering` key, and before Gmsh meshes defaulted to METIS): checkpoints of earlier
-    // runs that used it still match, and a Gmsh case of before the METIS default does not
-    let ordering = c.solver.ordering_for(&c.mesh);
-    c.solver.ordering = (ordering != crate::linalg::Ordering::NestedDissection).then_some(ordering);
-    c
-}
-
 /// FNV-1a digest (hex) of the case's mesh file, if it has one: a resume refuses a checkpoint
 /// whose mesh file has changed since.
-fn mesh_file_digest(config: &CaseConfig) -> Result<Option<String>, AppError> {
-    let Some(file) = &config.mesh.file else {
+fn mesh_file_digest<C: RunCase>(config: &C) -> Result<Option<String>, AppError> {
+    let Some(file) = config.mesh_file() else {
         return Ok(None);
     };
     let bytes = std::fs::read(file)
@@ -217,7 +302,7 @@ fn mesh_file_digest(config: &CaseConfig) -> Result<Option<String>, AppError> {
 }
 
 /// Dotted keys whose values differ between two cases (trajectory part only).
-fn differing_keys(a: &CaseConfig, b: &CaseConfig) -> Vec<String> {
+fn differing_keys<C: RunCase>(a: &C, b: &C) -> Vec<String> {
     fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
         match v {
             toml::Value::Table(t) => {
@@ -233,9 +318,9 @@ fn differing_keys(a: &CaseConfig, b: &CaseConfig) -> Vec<String> {
             other => out.push((prefix.to_string(), other.to_string())),
         }
     }
-    let flat = |c: &CaseConfig| {
+    let flat = |c: &C| {
         let mut out = Vec::new();
-        if let Ok(v) = toml::Value::try_from(trajectory_part(c)) {
+        if let Ok(v) = toml::Value::try_from(c.trajectory_part()) {
             flatten("", &v, &mut out);
         }
         out
@@ -257,12 +342,13 @@ fn differing_keys(a: &CaseConfig, b: &CaseConfig) -> Vec<String> {
 }
 
 /// Number of steps of a case, refusing a case that takes none.
-fn planned_steps(config: &CaseConfig) -> Result<usize, AppError> {
-    let steps = config.time.steps();
+fn planned_steps<C: RunCase>(config: &C) -> Result<usize, AppError> {
+    let time = config.time();
+    let steps = time.steps();
     if steps == 0 {
         return Err(AppError::Input(format!(
             "time.t_end = {} with time.dt = {} gives no step (round(t_end/dt) = 0); nothing was run or written",
-            config.time.t_end, config.time.dt
+            time.t_end, time.dt
         )));
     }
     Ok(steps)
@@ -272,9 +358,9 @@ fn planned_steps(config: &CaseConfig) -> Result<usize, AppError> {
 /// checkpoint, the case differs only in `time.t_end` / `[output]`, the end time lies beyond
 /// the checkpoint, `diagnostics.csv` holds every step up to the checkpoint, the collections
 /// parse. Returns the checkpoint.
-fn check_resume(
+fn check_resume<C: RunCase>(
     dir: &Path,
-    config: &CaseConfig,
+    config: &C,
     steps: usize,
     columns: &[&str],
 ) -> Result<(Checkpoint, usize), AppError> {
@@ -283,19 +369,17 @@ fn check_resume(
     let saved_path = dir.join("case.toml");
     let saved_text = std::fs::read_to_string(&saved_path)
         .map_err(|e| refuse(format!("cannot read its case.toml ({e})")))?;
-    let mut saved: CaseConfig = toml::from_str(&saved_text).map_err(|e| {
+    let mut saved: C = toml::from_str(&saved_text).map_err(|e| {
         refuse(format!(
             "its case.toml does not parse ({})",
             e.message().lines().next().unwrap_or("")
         ))
     })?;
-    if saved.solver.ordering.is_none() && case_hash(&saved) != ck.case_hash {
-        // a Gmsh case run by a pmflow of before METIS became the default ordering of Gmsh
-        // meshes: it ran the geometric one, which the case must now name to resume
-        let mut geometric = saved.clone();
-        geometric.solver.ordering = Some(crate::linalg::Ordering::NestedDissection);
-        if case_hash(&geometric) == ck.case_hash {
-            saved = geometric;
+    if case_hash(&saved) != ck.case_hash {
+        if let Some(legacy) = saved.legacy_form() {
+            if case_hash(&legacy) == ck.case_hash {
+                saved = legacy;
+            }
         }
     }
     if case_hash(&saved) != ck.case_hash {
@@ -327,7 +411,7 @@ fn check_resume(
     if steps <= step {
         return Err(refuse(format!(
             "the run is already at t = {time} (step {step}) and time.t_end = {} gives {steps} steps; extend with --set time.t_end=…",
-            config.time.t_end
+            config.time().t_end
         )));
     }
     if let (Some(now), Some(then)) = (
@@ -337,7 +421,7 @@ fn check_resume(
         if now != then {
             return Err(refuse(format!(
                 "its mesh file {} has changed since the checkpoint (digest {then}, now {now})",
-                config.mesh.file.as_deref().unwrap_or("")
+                config.mesh_file().unwrap_or("")
             )));
         }
     }
@@ -353,29 +437,29 @@ fn check_resume(
 
 /// Runs (or, with `resume`, continues) the case into its output folder. `build` sets the
 /// model up from the case; it runs after the folder checks and before anything is written.
-pub fn run<S: Simulation>(
+pub fn run<C: RunCase, S: Simulation>(
     case_path: &Path,
-    config: &CaseConfig,
+    config: &C,
     opts: &RunOptions,
     resume: Option<&Path>,
-    build: impl FnOnce(&CaseConfig) -> Result<S, AppError>,
+    build: impl FnOnce(&C) -> Result<S, AppError>,
 ) -> Result<RunOutcome, AppError> {
     let steps = planned_steps(config)?;
     let dir_path = match resume {
         Some(d) => d.to_path_buf(),
-        None => opts.out_dir(config),
+        None => opts.out_dir_named(config.name()),
     };
     // every check on the folder before any expensive set-up or any write
     let (dir, checkpoint) = match resume {
         Some(d) => {
             let dir = OutputDir::for_resume(d)?;
-            let (ck, step) = check_resume(d, config, steps, super::columns_of(config.model))?;
+            let (ck, step) = check_resume(d, config, steps, config.columns())?;
             (dir, Some((ck, step)))
         }
         None => (OutputDir::for_run(&dir_path, opts.force)?, None),
     };
     let mut sim = build(config)?;
-    let columns = super::columns_of(config.model);
+    let columns = config.columns();
     let mut totals = match &checkpoint {
         Some((ck, step)) => {
             let (totals, time) = RunTotals::from_checkpoint(ck)?;
@@ -420,8 +504,8 @@ pub fn run<S: Simulation>(
     )?;
     let first = sim.steps_done();
     let mut log = output::open_diagnostics(&dir_path, columns, checkpoint.as_ref().map(|_| first))?;
-    let every = config.output.every;
-    let ck_every = config.output.checkpoint_every;
+    let every = config.output().every;
+    let ck_every = config.output().checkpoint_every;
     let mut snaps = if every > 0 {
         Some(Snapshots::open(
             &dir_path,
@@ -446,8 +530,8 @@ pub fn run<S: Simulation>(
         let mut blocks = totals.blocks(sim.time());
         blocks.extend(sim.state_blocks());
         let mut meta = serde_json::json!({
-            "case": config.name,
-            "model": config.model,
+            "case": config.name(),
+            "model": config.model(),
             "step": sim.steps_done(),
             "time": sim.time(),
             "version": env!("CARGO_PKG_VERSION"),
@@ -462,7 +546,7 @@ pub fn run<S: Simulation>(
         }
         .write(&dir_path)
     };
-    let dt = config.time.dt;
+    let dt = config.time().dt;
     let start = Instant::now();
     let wall0 = totals.wall_s;
     let mut last = StepRecord::default();
@@ -565,7 +649,7 @@ pub fn run<S: Simulation>(
     let mut put = |k: &str, v: Value| {
         summary.insert(k.to_string(), v);
     };
-    put("case", config.name.clone().into());
+    put("case", config.name().into());
     put("version", env!("CARGO_PKG_VERSION").into());
     put("steps", steps.into());
     put("time", outcome.time.into());

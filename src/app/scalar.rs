@@ -126,7 +126,7 @@ pub fn check_unisolvent_counts(
 }
 
 /// [`check_unisolvent_counts`] in any dimension, `needed` being `dim P_k` on the cells.
-fn check_counts<const D: usize>(
+pub fn check_counts<const D: usize>(
     particles: &Particles<D>,
     k: usize,
     needed: usize,
@@ -508,7 +508,9 @@ pub fn convergence_scalar_3d(
         |k, l| {
             let c = level(k, l)?;
             let state = build_scalar_3d(&c)?;
-            let t = &c.transport;
+            let t = c
+                .transport_table()
+                .map_err(|e| AppError::Input(e.to_string()))?;
             let exact = exact_scalar(t.initial, t.velocity, state.mesh.domain);
             run_state(state, &c.time, exact, |_, _, _| Ok(())).map(|(_, r)| (c.time.dt, r))
         },
@@ -535,7 +537,9 @@ pub fn build_scalar_3d(config: &Case3d) -> Result<ScalarTransport<3, Tetrahedron
     );
     let k = config.discretisation.k;
     let basis = Tetrahedron::lagrange(k);
-    let t = &config.transport;
+    let t = config
+        .transport_table()
+        .map_err(|e| AppError::Input(e.to_string()))?;
     let exact = exact_scalar(t.initial, t.velocity, mesh.domain);
     let psi = DgField::interpolate(&*mesh, &basis, 1, |x, o| o[0] = exact(x, 0.0));
     let tracker = Tracker::new(&*mesh, &[]);

@@ -1,7 +1,14 @@
 //! `pmflow status DIR`: what a running or finished run is doing, read from its output folder
 //! (`case.toml`, `diagnostics.csv`, the folder's lock) without disturbing it.
 
-use super::config::CaseConfig;
+use super::config::TimeConfig;
+
+/// The part of a run's `case.toml` the status needs, in any dimension and model.
+#[derive(serde::Deserialize)]
+struct RunCaseHead {
+    name: String,
+    time: TimeConfig,
+}
 use super::AppError;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -58,7 +65,7 @@ pub fn status(dir: &Path) -> Result<String, AppError> {
             case_path.display()
         ))
     })?;
-    let case: CaseConfig = toml::from_str(&case_text).map_err(|e| {
+    let case: RunCaseHead = toml::from_str(&case_text).map_err(|e| {
         AppError::Input(format!(
             "{}: {}",
             case_path.display(),

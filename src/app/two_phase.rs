@@ -2,17 +2,22 @@
 //! run loop with its outputs (docs/design.md#output-folder), checkpoints and resume.
 
 use super::checkpoint::{particle_blocks, restore_block, restore_particles, Checkpoint};
-use super::config::{CaseConfig, FacetVelocity, InitialDensity, Layout, Wall};
+use super::config::{
+    Case3d, CaseConfig, FacetVelocity, InitialDensity, Integrator, Layout, SolverConfig,
+    StokesConfig, TwoPhaseConfig, Wall,
+};
 use super::diagnostics::{RunDiagnostics, StepDiagnostics};
 use super::output::{f, i, Snapshots};
 use super::run::{RunOutcome, RunTotals, Simulation, StepRecord};
 use super::{AppError, RunOptions};
-use crate::fem::{DgField, TraceKind};
-use crate::flow::two_phase::{MeshState, ParticleSlots, TwoPhase, TwoPhaseParams, TwoPhaseReport};
+use crate::fem::{CellBasis, DgField, TraceKind};
+use crate::flow::two_phase::{
+    FlowCell, MeshState, ParticleSlots, TwoPhase, TwoPhaseParams, TwoPhaseReport,
+};
 use crate::flow::{Phase, PhaseTimes};
 use crate::io::CsvValue;
-use crate::mesh::Side;
-use crate::particles::{seed, Tracker};
+use crate::mesh::{Mesh, Side, Tetrahedron, Triangle};
+use crate::particles::{seed, PopulationBounds, Tracker};
 use crate::projection::{project_bounded_l2, project_l2, ParticleView, PdeProjectionParams};
 use crate::stokes::{BoundaryConditions, StokesParameters, StokesSolver, WallCondition};
 use serde_json::{Map, Value};
@@ -42,6 +47,31 @@ pub const TWO_PHASE_COLUMNS: [&str; 19] = [
     "mode_amplitude",
 ];
 
+/// Diagnostics columns of a 3D two-phase run: [`TWO_PHASE_COLUMNS`] (heights along z, the
+/// `mode_amplitude` of the x mode), then the amplitude of the y mode (docs/design.md#output-folder).
+pub const TWO_PHASE_COLUMNS_3D: [&str; 20] = [
+    "step",
+    "time",
+    "dt",
+    "mass",
+    "mass_rel_change",
+    "local_mass_residual",
+    "rho_min",
+    "rho_max",
+    "div_u_max",
+    "kinetic_energy",
+    "bubble_y",
+    "spike_y",
+    "particles",
+    "wall_s",
+    "vrms",
+    "heavy_x_max",
+    "light_x_min",
+    "heavy_y_max",
+    "mode_amplitude",
+    "mode_amplitude_y",
+];
+
 /// The Stokes boundary conditions of a case: `[boundaries]` by tag name; on a structured
 /// mesh the non-periodic sides default to no-slip and the periodic ones are `Periodic`.
 fn stokes_boundaries(config: &CaseConfig) -> BoundaryConditions {
@@ -57,23 +87,46 @@ fn stokes_boundaries(config: &CaseConfig) -> BoundaryConditions {
         }
     }
     for (name, wall) in &config.boundaries.0 {
-        bcs = bcs.with(
-            name,
-            match wall {
-                Wall::NoSlip => WallCondition::NoSlip,
-                Wall::FreeSlip => WallCondition::FreeSlip,
-                Wall::FreeSlipPenalty => WallCondition::FreeSlipPenalty,
-            },
-        );
+        bcs = bcs.with(name, wall_condition(*wall));
     }
     bcs
+}
+
+/// The Stokes condition of a `[boundaries]` wall.
+fn wall_condition(wall: Wall) -> WallCondition {
+    match wall {
+        Wall::NoSlip => WallCondition::NoSlip,
+        Wall::FreeSlip => WallCondition::FreeSlip,
+        Wall::FreeSlipPenalty => WallCondition::FreeSlipPenalty,
+    }
+}
+
+/// What building a two-phase simulation needs of a case, in either dimension (the 2D
+/// [`CaseConfig`] or the 3D [`Case3d`] supplies it).
+struct Setup<'a, const D: usize> {
+    k: usize,
+    rho: [f64; 2],
+    viscosity: crate::flow::two_phase::Viscosity,
+    gravity: [f64; D],
+    is_heavy: &'a dyn Fn([f64; D]) -> bool,
+    layout: Layout,
+    lattice: [usize; D],
+    per_cell: usize,
+    seed: u64,
+    advection: Integrator,
+    population: PopulationBounds,
+    beta: f64,
+    ordering: crate::linalg::Ordering,
+    two_phase: &'a TwoPhaseConfig,
+    stokes: &'a StokesConfig,
+    solver: &'a SolverConfig,
+    bcs: BoundaryConditions<D>,
 }
 
 /// Builds the initial two-phase state of a case (method.md#initial-state): particles with `ρ_p` by side of the
 /// interface and `u_p = 0`, `ρ_h^0` by (bounded) ℓ² projection, all velocities zero.
 pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
     let mesh = config.mesh.build().map_err(AppError::Setup)?;
-    let k = config.discretisation.k;
     let tables = config
         .two_phase_tables()
         .map_err(|e| AppError::Setup(e.to_string()))?;
@@ -81,30 +134,126 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
     let viscosity = fluid
         .viscosity()
         .map_err(|e| AppError::Setup(e.to_string()))?;
-    let tracker = Tracker::new(&mesh, &[]);
-    let mut particles = match config.particles.layout {
-        Layout::Lattice => seed::regular_lattice(&mesh, &tracker.locator, config.particles.lattice),
-        Layout::Random => {
-            seed::random_per_cell(&mesh, config.particles.per_cell, config.particles.seed)
-        }
+    let is_heavy = |x: [f64; 2]| tables.layout.is_heavy(x);
+    let p = &config.particles;
+    build(
+        mesh,
+        Setup {
+            k: config.discretisation.k,
+            rho: [fluid.rho_light, fluid.rho_heavy],
+            viscosity,
+            gravity: fluid.gravity,
+            is_heavy: &is_heavy,
+            layout: p.layout,
+            lattice: p.lattice,
+            per_cell: p.per_cell,
+            seed: p.seed,
+            advection: p.advection,
+            population: PopulationBounds {
+                min_per_cell: p.min_per_cell,
+                max_per_cell: p.max_per_cell,
+            },
+            beta: config.projection.beta,
+            ordering: config.solver.ordering_for(&config.mesh),
+            two_phase: &config.two_phase,
+            stokes: &config.stokes,
+            solver: &config.solver,
+            bcs: stokes_boundaries(config),
+        },
+    )
+}
+
+/// The Stokes boundary conditions of a 3D box: the non-periodic sides no slip unless
+/// `[boundaries]` names them.
+fn box_boundaries(case: &Case3d) -> BoundaryConditions<3> {
+    let periodic = case.mesh.periodic_flags();
+    let mut bcs = BoundaryConditions::none();
+    for (i, side) in crate::mesh::BOX_SIDES.iter().enumerate() {
+        let c = match case.boundaries.0.get(*side) {
+            _ if periodic[i / 2] => WallCondition::Periodic,
+            Some(w) => wall_condition(*w),
+            None => WallCondition::NoSlip,
+        };
+        bcs = bcs.with(side, c);
+    }
+    bcs
+}
+
+/// [`build_two_phase`] of a 3D case, on the tetrahedra of its box.
+pub fn build_two_phase_3d(case: &Case3d) -> Result<TwoPhase<3, Tetrahedron>, AppError> {
+    let mesh = std::sync::Arc::new(
+        case.mesh
+            .build()
+            .map_err(|e| AppError::Setup(format!("mesh: {e}")))?,
+    );
+    let tables = case
+        .two_phase_tables()
+        .map_err(|e| AppError::Setup(e.to_string()))?;
+    let fluid = tables.fluid;
+    let viscosity = fluid
+        .viscosity()
+        .map_err(|e| AppError::Setup(e.to_string()))?;
+    let is_heavy = |x: [f64; 3]| tables.layout.is_heavy(x);
+    let p = &case.particles;
+    build(
+        mesh,
+        Setup {
+            k: case.discretisation.k,
+            rho: [fluid.rho_light, fluid.rho_heavy],
+            viscosity,
+            gravity: fluid.gravity,
+            is_heavy: &is_heavy,
+            layout: p.layout,
+            lattice: p.lattice,
+            per_cell: p.per_cell,
+            seed: p.seed,
+            advection: p.advection,
+            population: PopulationBounds {
+                min_per_cell: p.min_per_cell,
+                max_per_cell: p.max_per_cell,
+            },
+            beta: case.projection.beta,
+            ordering: case
+                .solver
+                .ordering
+                .unwrap_or(crate::linalg::Ordering::NestedDissection),
+            two_phase: &case.two_phase,
+            stokes: &case.stokes,
+            solver: &case.solver,
+            bcs: box_boundaries(case),
+        },
+    )
+}
+
+/// The two-phase simulation of a [`Setup`] on `mesh`, in any dimension.
+fn build<const D: usize, C: FlowCell<D>>(
+    mesh: std::sync::Arc<Mesh<D, C>>,
+    s: Setup<'_, D>,
+) -> Result<TwoPhase<D, C>, AppError> {
+    let k = s.k;
+    let tracker = Tracker::new(&*mesh, &[]);
+    let mut particles = match s.layout {
+        Layout::Lattice => seed::regular_lattice(&*mesh, &tracker.locator, s.lattice),
+        Layout::Random => seed::random_per_cell(&*mesh, s.per_cell, s.seed),
     };
-    super::scalar::check_unisolvent_counts(&particles, k)?;
+    let basis = C::lagrange(k);
+    super::scalar::check_counts(&particles, k, basis.dim())?;
     let slots = ParticleSlots {
         rho: particles.add_property(1),
-        velocity: particles.add_property(2),
-        increment: particles.add_property(2),
+        velocity: particles.add_property(D),
+        increment: particles.add_property(D),
     };
+    let [rho_light, rho_heavy] = s.rho;
     {
         let (x, _, rho) = particles.split_property_mut(slots.rho);
         for (p, r) in rho.iter_mut().enumerate() {
-            *r = if tables.layout.is_heavy(x[p]) {
-                fluid.rho_heavy
+            *r = if (s.is_heavy)(x[p]) {
+                rho_heavy
             } else {
-                fluid.rho_light
+                rho_light
             };
         }
     }
-    let basis = crate::fem::LagrangeTriangle::new(k);
     let view = ParticleView {
         x: &particles.x,
         offsets: particles.offsets(),
@@ -112,68 +261,61 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
         values: particles.property(slots.rho),
         dim: 1,
     };
-    let (lo, hi) = (
-        fluid.rho_light.min(fluid.rho_heavy),
-        fluid.rho_light.max(fluid.rho_heavy),
-    );
-    let rho0 = match config.two_phase.initial_density {
-        InitialDensity::BoundedL2 => project_bounded_l2(&mesh, &basis, &view, lo, hi),
-        InitialDensity::L2 => project_l2(&mesh, &basis, &view),
+    let (lo, hi) = (rho_light.min(rho_heavy), rho_light.max(rho_heavy));
+    let rho0 = match s.two_phase.initial_density {
+        InitialDensity::BoundedL2 => project_bounded_l2(&*mesh, &basis, &view, lo, hi),
+        InitialDensity::L2 => project_l2(&*mesh, &basis, &view),
     }
     .map_err(|e| AppError::Setup(format!("initial density: {e}")))?;
-    let bcs = stokes_boundaries(config);
-    let mut sp = StokesParameters::new(k).with_facet_velocity(match config.stokes.facet_velocity {
+    let mut sp = StokesParameters::new(k).with_facet_velocity(match s.stokes.facet_velocity {
         FacetVelocity::Continuous => TraceKind::Continuous,
         FacetVelocity::Discontinuous => TraceKind::Discontinuous,
     });
-    if let Some(a) = config.stokes.alpha {
+    if let Some(a) = s.stokes.alpha {
         sp.penalty = a;
     }
-    sp.free_slip_penalty = config.stokes.free_slip_penalty;
-    sp.reuse = config.solver.stokes_reuse_policy();
-    sp.ordering = config.solver.ordering_for(&config.mesh);
-    let stokes =
-        StokesSolver::new(&mesh, sp, &bcs).map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
+    sp.free_slip_penalty = s.stokes.free_slip_penalty;
+    sp.reuse = s.solver.stokes_reuse_policy();
+    sp.ordering = s.ordering;
+    let stokes = StokesSolver::new(&*mesh, sp, &s.bcs)
+        .map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
     let facet_space = stokes.spaces().facet_velocity.clone();
     let nc = mesh.num_cells();
-    let zero_v = DgField::zeros(nc, k, 2);
+    let zero_v = DgField::zeros_for(nc, &basis, D);
     let state = MeshState {
         rho_prev: rho0.clone(),
         rho: rho0,
         velocity: zero_v.clone(),
-        facet_velocity: vec![0.0; 2 * facet_space.num_dofs],
+        facet_velocity: vec![0.0; D * facet_space.num_dofs],
         u_star: zero_v.clone(),
         du: zero_v.clone(),
         du_prev: zero_v,
-        pressure: DgField::zeros(nc, k - 1, 1),
+        pressure: DgField::zeros_for(nc, &C::lagrange(k - 1), 1),
     };
-    let tp = &config.two_phase;
+    let tp = s.two_phase;
     let params = TwoPhaseParams {
-        viscosity,
+        viscosity: s.viscosity,
         inertia: tp.inertia,
-        gravity: fluid.gravity,
+        gravity: s.gravity,
         theta_p: tp.theta_p,
         theta_l: tp.theta_l,
         density_projection: PdeProjectionParams {
-            beta: config.projection.beta,
+            beta: s.beta,
             zeta: tp.zeta_density,
-            ordering: config.solver.ordering_for(&config.mesh),
+            ordering: s.ordering,
         },
         momentum_projection: PdeProjectionParams {
-            beta: config.projection.beta,
+            beta: s.beta,
             zeta: 0.0,
-            ordering: config.solver.ordering_for(&config.mesh),
+            ordering: s.ordering,
         },
         flux: tp.projection_flux,
         stokes_density: tp.stokes_density,
-        tableau: config.particles.advection.tableau(),
+        tableau: s.advection.tableau(),
         momentum_fallback_l2: tp.momentum_fallback_l2,
-        reuse: config.solver.projection_reuse_policy(),
-        population: crate::particles::PopulationBounds {
-            min_per_cell: config.particles.min_per_cell,
-            max_per_cell: config.particles.max_per_cell,
-        },
-        population_seed: config.particles.seed,
+        reuse: s.solver.projection_reuse_policy(),
+        population: s.population,
+        population_seed: s.seed,
         density_bounds: [lo, hi],
     };
     Ok(TwoPhase::new(
@@ -189,18 +331,18 @@ pub fn build_two_phase(config: &CaseConfig) -> Result<TwoPhase, AppError> {
 }
 
 /// A two-phase run driven by the shared run loop: the simulation and its last step report.
-pub struct TwoPhaseRun {
+pub struct TwoPhaseRun<const D: usize = 2, C: FlowCell<D> = Triangle> {
     /// The simulation.
-    pub sim: TwoPhase,
+    pub sim: TwoPhase<D, C>,
     /// The diagnostics of the case.
-    pub diagnostics: RunDiagnostics,
+    pub diagnostics: RunDiagnostics<D>,
     /// The last step's report.
     pub last: TwoPhaseReport,
     /// The last step's diagnostics.
     pub last_diagnostics: Option<StepDiagnostics>,
 }
 
-impl Simulation for TwoPhaseRun {
+impl<const D: usize, C: FlowCell<D>> Simulation for TwoPhaseRun<D, C> {
     fn steps_done(&self) -> usize {
         self.sim.step
     }
@@ -238,13 +380,19 @@ impl Simulation for TwoPhaseRun {
                 f(spike_y),
                 i(r.particles),
             ],
-            tail: vec![
-                f(d.vrms),
-                f(e.heavy_x_max),
-                f(e.light_x_min),
-                f(e.heavy_y_max),
-                d.mode_amplitude.map_or(CsvValue::Empty, f),
-            ],
+            tail: {
+                let mut tail = vec![
+                    f(d.vrms),
+                    f(e.heavy_x_max),
+                    f(e.light_x_min),
+                    f(e.heavy_y_max),
+                    d.mode_amplitude.map_or(CsvValue::Empty, f),
+                ];
+                if D == 3 {
+                    tail.push(d.mode_amplitude_y.map_or(CsvValue::Empty, f));
+                }
+                tail
+            },
             mass: if r.kinetic_energy.is_finite() {
                 r.mass
             } else {
@@ -322,8 +470,8 @@ impl Simulation for TwoPhaseRun {
             nc,
             &[
                 ("particles.rho", 1),
-                ("particles.u", 2),
-                ("particles.du", 2),
+                ("particles.u", D),
+                ("particles.du", D),
             ],
         )?;
         sim.particles = p;
@@ -379,6 +527,9 @@ impl Simulation for TwoPhaseRun {
             if let Some(m) = d.mode_amplitude {
                 fields.insert("mode_amplitude".into(), m.into());
             }
+            if let Some(m) = d.mode_amplitude_y {
+                fields.insert("mode_amplitude_y".into(), m.into());
+            }
         }
         summary.insert("final".into(), last);
         summary.insert("max_div_u".into(), totals.max_div_u.into());
@@ -413,6 +564,27 @@ pub fn run_two_phase(
             .map_err(|e| AppError::Setup(e.to_string()))?;
         Ok(TwoPhaseRun {
             diagnostics: RunDiagnostics::new(tables, &sim),
+            sim,
+            last: TwoPhaseReport::default(),
+            last_diagnostics: None,
+        })
+    })
+}
+
+/// `pmflow run` for a 3D two-phase case (optionally resuming the run in `resume`).
+pub fn run_two_phase_3d(
+    case_path: &Path,
+    case: &Case3d,
+    opts: &RunOptions,
+    resume: Option<&Path>,
+) -> Result<RunOutcome, AppError> {
+    super::run::run(case_path, case, opts, resume, |c| {
+        let sim = build_two_phase_3d(c)?;
+        let tables = c
+            .two_phase_tables()
+            .map_err(|e| AppError::Setup(e.to_string()))?;
+        Ok(TwoPhaseRun {
+            diagnostics: RunDiagnostics::new_3d(tables, &sim),
             sim,
             last: TwoPhaseReport::default(),
             last_diagnostics: None,

@@ -1,14 +1,18 @@
 //! Case files on a 3D box (docs/design.md#case-file-keys): a `[mesh]` whose `domain` corners
 //! or `cells` have three entries is the structured box of `mesh::cuboid` (6 tetrahedra per
-//! cube, sides `mesh::BOX_SIDES`). Only the scalar-transport refinement study runs on it, so
-//! [`Case3d`] holds the tables of that study; the keys that only make sense in 2D (`diagonal`,
-//! `file`, the two-phase tables) are refused by name, never ignored. 2D case files never reach
-//! this module: [`mesh_dimension`] sends them to the 2D schema unchanged.
+//! cube, sides `mesh::BOX_SIDES`). [`Case3d`] holds the tables of both models on it: the
+//! scalar-transport refinement study and the two-phase run (the interface and the
+//! diagnostics take z as the vertical). The keys that only make sense in 2D (`diagonal`,
+//! `file`) are refused by name, never ignored. 2D case files never reach this module:
+//! [`mesh_dimension`] sends them to the 2D schema unchanged.
 
-use super::validate::{check_box, check_seeding, fail, Check, KeyError};
+use super::validate::{
+    check_box, check_population, check_seeding, fail, validate_heavy_boxes, Check, KeyError,
+};
 use super::{
-    parse_with_overrides, ConfigError, ConvergenceConfig, DiscretisationConfig, InitialScalar,
-    Integrator, Layout, Model, OutputConfig, ProjectionConfig, SolverConfig, TimeConfig,
+    parse_with_overrides, BoundariesConfig, ConfigError, ConvergenceConfig, DiscretisationConfig,
+    FluidConfig, HeavySide, InitialConfig, InitialScalar, Integrator, Layout, Model, OutputConfig,
+    ProjectionConfig, SolverConfig, StokesConfig, TimeConfig, TwoPhaseConfig,
 };
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -159,6 +163,12 @@ pub struct BoxParticlesConfig {
     /// Time integrator (default `rk3`).
     #[serde(default = "super::default_integrator")]
     pub advection: Integrator,
+    /// Population control (model `two_phase`), as in 2D (0: off).
+    #[serde(default, skip_serializing_if = "super::is_zero")]
+    pub min_per_cell: usize,
+    /// Population control (model `two_phase`), as in 2D (0: off).
+    #[serde(default, skip_serializing_if = "super::is_zero")]
+    pub max_per_cell: usize,
 }
 
 fn default_lattice() -> [usize; 3] {
@@ -173,6 +183,8 @@ impl Default for BoxParticlesConfig {
             per_cell: super::default_per_cell(),
             seed: super::default_seed(),
             advection: super::default_integrator(),
+            min_per_cell: 0,
+            max_per_cell: 0,
         }
     }
 }
@@ -188,13 +200,102 @@ pub struct BoxTransportConfig {
     pub initial: InitialScalar,
 }
 
-/// A scalar-transport case on a 3D box (`cases/pulse_3d.toml`).
+/// A 3D box of `[initial] heavy_boxes`: `[[x0, y0, z0], [x1, y1, z1]]`.
+pub type Cuboid = [[f64; 3]; 2];
+
+/// `[interface]` of a 3D case: `z = z0 + a_x cos(2πx/λ_x) + a_y cos(2πy/λ_y)` with
+/// `amplitude = [a_x, a_y]`, `wavelength = [λ_x, λ_y]`, heavy fluid on the side `heavy`
+/// (default above).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxInterfaceConfig {
+    /// Mean height.
+    pub z0: f64,
+    /// Amplitudes `[a_x, a_y]` of the two cosine modes.
+    pub amplitude: [f64; 2],
+    /// Wavelengths `[λ_x, λ_y]` (> 0).
+    pub wavelength: [f64; 2],
+    /// Side of the heavy fluid.
+    #[serde(default, skip_serializing_if = "HeavySide::is_above")]
+    pub heavy: HeavySide,
+}
+
+impl BoxInterfaceConfig {
+    /// The interface height at `(x, y)`.
+    pub fn height(&self, x: [f64; 3]) -> f64 {
+        let two_pi = 2.0 * std::f64::consts::PI;
+        self.z0
+            + self.amplitude[0] * (two_pi * x[0] / self.wavelength[0]).cos()
+            + self.amplitude[1] * (two_pi * x[1] / self.wavelength[1]).cos()
+    }
+
+    /// Positive wavelengths, finite height and amplitudes.
+    pub fn validate(&self) -> Check {
+        for (w, axis) in self.wavelength.iter().zip(["x", "y"]) {
+            if !(*w > 0.0 && w.is_finite()) {
+                return fail(
+                    "interface.wavelength",
+                    format!("must be > 0 in {axis}, got {:?}", self.wavelength),
+                );
+            }
+        }
+        if !self.z0.is_finite() {
+            return fail("interface.z0", format!("must be finite, got {}", self.z0));
+        }
+        if !self.amplitude.iter().all(|a| a.is_finite()) {
+            return fail(
+                "interface.amplitude",
+                format!("must be finite, got {:?}", self.amplitude),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Where the heavy fluid of a 3D case starts.
+#[derive(Clone, Copy, Debug)]
+pub enum BoxLayout<'a> {
+    /// On one side of the interface.
+    Interface(&'a BoxInterfaceConfig),
+    /// Inside boxes.
+    HeavyBoxes(&'a [Cuboid]),
+}
+
+impl BoxLayout<'_> {
+    /// Whether the point `x` starts in the heavy fluid.
+    pub fn is_heavy(&self, x: [f64; 3]) -> bool {
+        match self {
+            BoxLayout::Interface(it) => {
+                let z_if = it.height(x);
+                match it.heavy {
+                    HeavySide::Above => x[2] > z_if,
+                    HeavySide::Below => x[2] <= z_if,
+                }
+            }
+            BoxLayout::HeavyBoxes(boxes) => boxes
+                .iter()
+                .any(|[lo, hi]| (0..3).all(|d| (lo[d]..=hi[d]).contains(&x[d]))),
+        }
+    }
+}
+
+/// The tables of a 3D two-phase case.
+#[derive(Clone, Copy, Debug)]
+pub struct BoxTwoPhaseTables<'a> {
+    /// `[fluid]`.
+    pub fluid: &'a FluidConfig<[f64; 3]>,
+    /// The initial layout.
+    pub layout: BoxLayout<'a>,
+}
+
+/// A case on a 3D box: the scalar-transport study (`cases/pulse_3d.toml`) or a two-phase
+/// run (`cases/rayleigh_taylor_3d.toml`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Case3d {
     /// Case name; default output folder `output/<name>`.
     pub name: String,
-    /// Model: `scalar_transport` (3D two-phase runs are not available yet).
+    /// Model (default `scalar_transport`).
     #[serde(default)]
     pub model: Model,
     /// Mesh.
@@ -210,11 +311,30 @@ pub struct Case3d {
     pub particles: BoxParticlesConfig,
     /// Time stepping.
     pub time: TimeConfig,
-    /// Scalar transport set-up.
-    pub transport: BoxTransportConfig,
+    /// Scalar transport set-up (model `scalar_transport`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transport: Option<BoxTransportConfig>,
     /// Refinement study (`pmflow convergence`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub convergence: Option<ConvergenceConfig>,
+    /// Fluid properties (model `two_phase`); gravity `[gx, gy, gz]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fluid: Option<FluidConfig<[f64; 3]>>,
+    /// Initial interface (model `two_phase`; exclusive with `[initial]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interface: Option<BoxInterfaceConfig>,
+    /// Initial heavy boxes (model `two_phase`; exclusive with `[interface]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub initial: Option<InitialConfig<Cuboid>>,
+    /// Two-phase splitting options (model `two_phase`; `zeta_density` is required in 3D).
+    #[serde(default)]
+    pub two_phase: TwoPhaseConfig,
+    /// HDG Stokes options (model `two_phase`).
+    #[serde(default)]
+    pub stokes: StokesConfig,
+    /// Wall conditions of the non-periodic sides (model `two_phase`; default no slip).
+    #[serde(default)]
+    pub boundaries: BoundariesConfig,
     /// Global linear solvers.
     #[serde(default)]
     pub solver: SolverConfig,
@@ -222,24 +342,6 @@ pub struct Case3d {
     #[serde(default)]
     pub output: OutputConfig,
 }
-
-/// The tables and keys of 2D cases a 3D case refuses, with the reason.
-const TWO_D_ONLY: [(&str, &str); 8] = [
-    ("fluid", "3D two-phase runs are not available yet"),
-    ("interface", "3D two-phase runs are not available yet"),
-    ("initial", "3D two-phase runs are not available yet"),
-    ("two_phase", "3D two-phase runs are not available yet"),
-    ("stokes", "3D two-phase runs are not available yet"),
-    ("boundaries", "3D two-phase runs are not available yet"),
-    (
-        "particles.min_per_cell",
-        "population control is for 2D model = \"two_phase\"",
-    ),
-    (
-        "particles.max_per_cell",
-        "population control is for 2D model = \"two_phase\"",
-    ),
-];
 
 impl Case3d {
     /// The mesh and particle sizes of refinement level `level` (`mesh.cells` and
@@ -280,13 +382,6 @@ impl Case3d {
     /// Every table's checks; the error names the key.
     pub fn validate(&self) -> Check {
         super::check_name(&self.name).map_err(|message| KeyError::new("name", message))?;
-        if self.model == Model::TwoPhase {
-            return fail(
-                "model",
-                "3D two-phase runs are not available yet (a 3D mesh runs model = \
-                 \"scalar_transport\")",
-            );
-        }
         self.mesh.validate()?;
         self.discretisation.validate()?;
         self.projection.validate()?;
@@ -298,14 +393,25 @@ impl Case3d {
             p.per_cell,
             self.num_particles().is_some(),
         )?;
+        check_population(
+            p.min_per_cell,
+            p.max_per_cell,
+            self.model == Model::TwoPhase,
+            self.mesh.num_tetrahedra(),
+        )?;
         self.time.validate()?;
-        if !self.transport.velocity.iter().all(|v| v.is_finite()) {
-            return fail(
-                "transport.velocity",
-                format!("must be finite, got {:?}", self.transport.velocity),
-            );
+        match self.model {
+            Model::ScalarTransport => self.validate_transport()?,
+            Model::TwoPhase => self.validate_two_phase()?,
         }
         if let Some(conv) = &self.convergence {
+            if self.model == Model::TwoPhase {
+                return fail(
+                    "convergence",
+                    "is a refinement study of model = \"scalar_transport\"; a two-phase case \
+                     runs with pmflow run",
+                );
+            }
             conv.validate_levels()?;
             let finest = self.refined(1, conv.levels - 1);
             let fits = finest
@@ -329,27 +435,152 @@ impl Case3d {
         }
         self.solver.validate()
     }
+
+    /// The `[transport]` table (model `scalar_transport`), refusing the two-phase tables.
+    pub fn transport_table(&self) -> Result<&BoxTransportConfig, KeyError> {
+        for (key, given) in [
+            ("fluid", self.fluid.is_some()),
+            ("interface", self.interface.is_some()),
+            ("initial", self.initial.is_some()),
+        ] {
+            if given {
+                return Err(KeyError::new(
+                    key,
+                    "is a table of model = \"two_phase\"; this case runs \
+                     model = \"scalar_transport\"",
+                ));
+            }
+        }
+        if let Some(name) = self.boundaries.0.keys().next() {
+            return Err(KeyError::new(
+                &format!("boundaries.{name}"),
+                "only model = \"two_phase\" has wall conditions",
+            ));
+        }
+        self.transport.as_ref().ok_or_else(|| {
+            KeyError::new(
+                "transport",
+                "model `scalar_transport` needs a [transport] table with `velocity`",
+            )
+        })
+    }
+
+    fn validate_transport(&self) -> Check {
+        let t = self.transport_table()?;
+        if !t.velocity.iter().all(|v| v.is_finite()) {
+            return fail(
+                "transport.velocity",
+                format!("must be finite, got {:?}", t.velocity),
+            );
+        }
+        Ok(())
+    }
+
+    /// The tables of a two-phase case (model `two_phase`), refusing `[transport]`.
+    pub fn two_phase_tables(&self) -> Result<BoxTwoPhaseTables<'_>, KeyError> {
+        if self.model != Model::TwoPhase {
+            return Err(KeyError::new("model", "this is not a two-phase case"));
+        }
+        if self.transport.is_some() {
+            return Err(KeyError::new(
+                "transport",
+                "is a table of model = \"scalar_transport\"; this case runs \
+                 model = \"two_phase\"",
+            ));
+        }
+        let Some(fluid) = &self.fluid else {
+            return Err(KeyError::new(
+                "fluid",
+                "model `two_phase` needs a [fluid] table (rho_light, rho_heavy, nu or \
+                 mu_light and mu_heavy, gravity = [gx, gy, gz])",
+            ));
+        };
+        let layout = match (&self.interface, &self.initial) {
+            (Some(it), None) => BoxLayout::Interface(it),
+            (None, Some(init)) => BoxLayout::HeavyBoxes(&init.heavy_boxes),
+            (Some(_), Some(_)) => {
+                return Err(KeyError::new(
+                    "initial",
+                    "cannot be combined with [interface]: give the heavy fluid either by an \
+                     interface or by heavy_boxes",
+                ))
+            }
+            (None, None) => {
+                return Err(KeyError::new(
+                    "interface",
+                    "model `two_phase` needs an [interface] table (z0, amplitude = [ax, ay], \
+                     wavelength = [lx, ly]) or an [initial] table with heavy_boxes",
+                ))
+            }
+        };
+        Ok(BoxTwoPhaseTables { fluid, layout })
+    }
+
+    fn validate_two_phase(&self) -> Check {
+        let tables = self.two_phase_tables()?;
+        tables.fluid.validate()?;
+        match tables.layout {
+            BoxLayout::Interface(it) => it.validate()?,
+            BoxLayout::HeavyBoxes(boxes) => validate_heavy_boxes(boxes, Some(self.mesh.domain))?,
+        }
+        self.two_phase.validate()?;
+        if !self.two_phase.inertia && tables.fluid.nu == Some(0.0) {
+            return fail(
+                "fluid.nu",
+                "must be > 0 in the Stokes limit (two_phase.inertia = false): without inertia \
+                 the viscosity alone determines the velocity",
+            );
+        }
+        self.stokes.validate()?;
+        let k = self.discretisation.k;
+        let needed = (k + 1) * (k + 2) * (k + 3) / 6;
+        if self.particles.layout == Layout::Random && self.particles.per_cell < needed {
+            return fail(
+                "particles.per_cell",
+                format!(
+                    "{} particles per cell cannot determine a P{k} fit on a tetrahedron; need \
+                     at least {needed}",
+                    self.particles.per_cell
+                ),
+            );
+        }
+        let periodic = self.mesh.periodic_flags();
+        for name in self.boundaries.0.keys() {
+            let Some(side) = crate::mesh::BOX_SIDES.iter().position(|s| s == name) else {
+                return fail(
+                    &format!("boundaries.{name}"),
+                    "is not a side of the box (left, right, front, back, bottom, top)",
+                );
+            };
+            if periodic[side / 2] {
+                return fail(
+                    &format!("boundaries.{name}"),
+                    format!(
+                        "the mesh is periodic in {}; periodic sides take no condition",
+                        ["x", "y", "z"][side / 2]
+                    ),
+                );
+            }
+        }
+        Ok(())
+    }
 }
 
-/// Refuses the keys of 2D cases present in the table of a 3D case.
-fn refuse_two_d_keys(table: &toml::Table) -> Check {
-    for (key, why) in TWO_D_ONLY {
-        let present = match key.split_once('.') {
-            Some((t, k)) => table
-                .get(t)
-                .and_then(|v| v.as_table())
-                .is_some_and(|t| t.contains_key(k)),
-            None => table.contains_key(key),
-        };
-        if present {
-            return fail(key, format!("does not apply to a 3D case: {why}"));
-        }
-    }
-    if table.get("model").and_then(|m| m.as_str()) == Some("two_phase") {
+/// Refuses a 3D two-phase case without `two_phase.zeta_density`: the 2D default (20) is
+/// far too weak on tetrahedra (docs/method.md#the-regularisation-zeta), so a 3D case names
+/// its value.
+fn require_zeta_in_3d(table: &toml::Table) -> Check {
+    let two_phase = table.get("model").and_then(|m| m.as_str()) == Some("two_phase");
+    let given = table
+        .get("two_phase")
+        .and_then(|t| t.as_table())
+        .is_some_and(|t| t.contains_key("zeta_density"));
+    if two_phase && !given {
         return fail(
-            "model",
-            "3D two-phase runs are not available yet (a 3D mesh runs model = \
-             \"scalar_transport\")",
+            "two_phase.zeta_density",
+            "is required in a 3D two-phase case: the 2D default 20 is too weak on tetrahedra \
+             (ζ weighs against the particles like h^(D−2)); cases/rayleigh_taylor_3d.toml \
+             uses 50/h, see docs/method.md#the-regularisation-zeta",
         );
     }
     Ok(())
@@ -368,8 +599,8 @@ pub fn load_case_3d(
     if mesh_dimension(&table, true) != 3 {
         return Ok(None);
     }
-    refuse_two_d_keys(&table)
-        .and_then(|()| check_box_shape(&table, true))
+    check_box_shape(&table, true)
+        .and_then(|()| require_zeta_in_3d(&table))
         .map_err(|e| e.in_file(path))?;
     let c: Case3d = parse_with_overrides(path, text, overrides)?;
     c.validate().map_err(|e| e.in_file(path))?;

@@ -449,10 +449,10 @@ pub struct ConvergenceConfig {
 }
 
 /// `[fluid]`: the two fluids' densities, their viscosity (either `nu`, or `mu_light` and
-/// `mu_heavy`) and gravity.
+/// `mu_heavy`) and gravity `G` (`[gx, gy]` in 2D, `[gx, gy, gz]` in 3D).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct FluidConfig {
+pub struct FluidConfig<G = [f64; 2]> {
     /// Density of the light fluid (> 0).
     pub rho_light: f64,
     /// Density of the heavy fluid (> 0).
@@ -469,7 +469,7 @@ pub struct FluidConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mu_heavy: Option<f64>,
     /// Gravity vector.
-    pub gravity: [f64; 2],
+    pub gravity: G,
 }
 
 /// Which side of the initial interface holds the heavy fluid.
@@ -508,14 +508,15 @@ pub struct InterfaceConfig {
 /// An axis-aligned box `[[x0, y0], [x1, y1]]`.
 pub type Rect = [[f64; 2]; 2];
 
-/// `[initial]`: instead of an `[interface]`, heavy fluid inside the boxes and light fluid
-/// elsewhere (dam break, lock exchange).
+/// `[initial]`: instead of an `[interface]`, heavy fluid inside the boxes `R` and light fluid
+/// elsewhere (dam break, lock exchange; `R` is [`Rect`] in 2D, `[[x0, y0, z0], [x1, y1, z1]]`
+/// in 3D).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct InitialConfig {
+pub struct InitialConfig<R = Rect> {
     /// Boxes `[[x0, y0], [x1, y1]]` (x0 < x1, y0 < y1) inside the domain; a point in any box
     /// (boundary included) is heavy.
-    pub heavy_boxes: Vec<Rect>,
+    pub heavy_boxes: Vec<R>,
 }
 
 pub use crate::flow::two_phase::{ProjectionFlux, StokesDensity};
@@ -790,8 +791,9 @@ mod validate;
 
 use boundaries::check_boundaries;
 pub use box3d::{
-    check_box_shape, load_case_3d, mesh_dimension, raw_table, BoxAxis, BoxMeshConfig,
-    BoxParticlesConfig, BoxTransportConfig, Case3d, MAX_TETRAHEDRA,
+    check_box_shape, load_case_3d, mesh_dimension, raw_table, BoxAxis, BoxInterfaceConfig,
+    BoxLayout, BoxMeshConfig, BoxParticlesConfig, BoxTransportConfig, BoxTwoPhaseTables, Case3d,
+    Cuboid, MAX_TETRAHEDRA,
 };
 pub use load::{load_case, parse_case, parse_with_overrides};
 pub use validate::{

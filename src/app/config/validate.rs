@@ -342,36 +342,49 @@ impl ParticlesConfig {
             self.per_cell,
             case.num_particles().is_some(),
         )?;
-        let (min, max) = (self.min_per_cell, self.max_per_cell);
-        if (min > 0 || max > 0) && case.model != Model::TwoPhase {
-            let key = if min > 0 {
-                "particles.min_per_cell"
-            } else {
-                "particles.max_per_cell"
-            };
-            return fail(key, "population control is for model = \"two_phase\"");
-        }
-        if max > 0 && max < min {
+        check_population(
+            self.min_per_cell,
+            self.max_per_cell,
+            case.model == Model::TwoPhase,
+            case.mesh.num_triangles(),
+        )
+    }
+}
+
+/// The population bounds of any dimension: two-phase only (`two_phase`), `max` 0 (off) or
+/// `≥ min`, and `min` times the cells within [`MAX_PARTICLES`].
+pub(super) fn check_population(
+    min: usize,
+    max: usize,
+    two_phase: bool,
+    cells: Option<usize>,
+) -> Check {
+    if (min > 0 || max > 0) && !two_phase {
+        let key = if min > 0 {
+            "particles.min_per_cell"
+        } else {
+            "particles.max_per_cell"
+        };
+        return fail(key, "population control is for model = \"two_phase\"");
+    }
+    if max > 0 && max < min {
+        return fail(
+            "particles.max_per_cell",
+            format!("must be 0 (off) or ≥ particles.min_per_cell = {min}, got {max}"),
+        );
+    }
+    if min > 0 {
+        let fits = cells
+            .and_then(|t| t.checked_mul(min))
+            .is_some_and(|n| n <= MAX_PARTICLES);
+        if !fits {
             return fail(
-                "particles.max_per_cell",
-                format!("must be 0 (off) or ≥ particles.min_per_cell = {min}, got {max}"),
+                "particles.min_per_cell",
+                format!("{min} gives more than {MAX_PARTICLES} particles"),
             );
         }
-        if min > 0 {
-            let fits = case
-                .mesh
-                .num_triangles()
-                .and_then(|t| t.checked_mul(min))
-                .is_some_and(|n| n <= MAX_PARTICLES);
-            if !fits {
-                return fail(
-                    "particles.min_per_cell",
-                    format!("{min} gives more than {MAX_PARTICLES} particles"),
-                );
-            }
-        }
-        Ok(())
     }
+    Ok(())
 }
 
 /// The seeding sizes of any dimension: a lattice (`lattice`: whether a count is zero, and
@@ -440,7 +453,7 @@ impl TransportConfig {
     }
 }
 
-impl FluidConfig {
+impl<G: AsRef<[f64]> + std::fmt::Debug> FluidConfig<G> {
     /// The viscosity law: `nu`, or `mu_light` and `mu_heavy` (exclusive).
     pub fn viscosity(&self) -> Result<Viscosity, KeyError> {
         match (self.nu, self.mu_light, self.mu_heavy) {
@@ -493,7 +506,7 @@ impl FluidConfig {
         positive("fluid.rho_light", self.rho_light)?;
         positive("fluid.rho_heavy", self.rho_heavy)?;
         self.viscosity()?;
-        if !self.gravity.iter().all(|g| g.is_finite()) {
+        if !self.gravity.as_ref().iter().all(|g| g.is_finite()) {
             return fail(
                 "fluid.gravity",
                 format!("must be finite, got {:?}", self.gravity),
@@ -522,28 +535,40 @@ impl InitialConfig {
     }
 }
 
-/// The checks of [`InitialConfig::validate`] on the boxes themselves.
-fn validate_heavy_boxes(boxes: &[Rect], domain: Option<Rect>) -> Check {
+/// The checks of [`InitialConfig::validate`] on the boxes themselves, in any dimension.
+pub(super) fn validate_heavy_boxes<const D: usize>(
+    boxes: &[[[f64; D]; 2]],
+    domain: Option<[[f64; D]; 2]>,
+) -> Check {
     let key = "initial.heavy_boxes";
+    let (shape, order) = if D == 2 {
+        ("[[x0, y0], [x1, y1]]", "x0 < x1 and y0 < y1")
+    } else {
+        (
+            "[[x0, y0, z0], [x1, y1, z1]]",
+            "x0 < x1, y0 < y1 and z0 < z1",
+        )
+    };
     if boxes.is_empty() {
-        return fail(key, "needs at least one box [[x0, y0], [x1, y1]]");
+        return fail(key, format!("needs at least one box {shape}"));
     }
     for (i, b) in boxes.iter().enumerate() {
-        let [[x0, y0], [x1, y1]] = *b;
-        if ![x0, y0, x1, y1].iter().all(|v| v.is_finite()) || !(x1 > x0 && y1 > y0) {
+        let [lo, hi] = *b;
+        let finite = lo.iter().chain(&hi).all(|v| v.is_finite());
+        if !finite || !(0..D).all(|d| hi[d] > lo[d]) {
             return fail(
                 key,
-                format!("box {i} must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {b:?}"),
+                format!("box {i} must be {shape} with {order}, got {b:?}"),
             );
         }
-        if let Some([lo, hi]) = domain {
-            let tol = 1e-12 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
-            let inside =
-                x0 >= lo[0] - tol && y0 >= lo[1] - tol && x1 <= hi[0] + tol && y1 <= hi[1] + tol;
+        if let Some([dlo, dhi]) = domain {
+            let extent = (0..D).map(|d| dhi[d] - dlo[d]).fold(0.0, f64::max);
+            let tol = 1e-12 * extent;
+            let inside = (0..D).all(|d| lo[d] >= dlo[d] - tol && hi[d] <= dhi[d] + tol);
             if !inside {
                 return fail(
                     key,
-                    format!("box {i} {b:?} is not inside the domain {:?}", [lo, hi]),
+                    format!("box {i} {b:?} is not inside the domain {:?}", [dlo, dhi]),
                 );
             }
         }
