@@ -458,10 +458,30 @@ class IsoRenderer:
         values = np.asarray(mesh.point_data[self.field], dtype=float)
         if values.ndim > 1:
             values = np.linalg.norm(values, axis=1)
-        grid = mesh.copy(deep=False)
-        grid.clear_data()
-        grid.point_data["iso"] = values
-        return grid.contour([self.value], scalars="iso", compute_scalars=False)
+        return self.continuous(mesh, values).contour([self.value], scalars="iso",
+                                                     compute_scalars=False)
+
+    def continuous(self, mesh, values):
+        """The snapshot's discontinuous field (every cell has its own vertices) as the continuous
+        field of its vertex averages on the merged mesh, as the contour diagnostics of pmflow
+        take it: the isosurface of a DG field cell by cell breaks up wherever the level falls
+        between two cells' values."""
+        import numpy as np
+
+        points = np.asarray(mesh.points, dtype=float)
+        x0, x1, y0, y1, z0, z1 = self.box
+        tol = 1e-9 * max(x1 - x0, y1 - y0, z1 - z0)
+        _, first, inverse = np.unique(np.round(points / tol).astype(np.int64), axis=0,
+                                      return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        counts = np.bincount(inverse)
+        average = np.bincount(inverse, weights=values) / counts
+        cells = mesh.cells_dict.get(self.pv.CellType.TETRA)
+        if cells is None:
+            raise Fail("a 3D snapshot without tetrahedra")
+        grid = self.pv.UnstructuredGrid({self.pv.CellType.TETRA: inverse[cells]}, points[first])
+        grid.point_data["iso"] = average
+        return grid
 
     def render(self, mesh, size: tuple[int, int]):
         pv = self.pv

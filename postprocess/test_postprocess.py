@@ -351,6 +351,26 @@ class RenderDensity3D(unittest.TestCase):
         empty = render_density.IsoRenderer(pv, box, "density", 3.5).surface(mesh)
         self.assertEqual(empty.n_cells, 0)
 
+    def test_isosurface_of_a_field_that_jumps_between_cells_is_one_sheet(self):
+        # pmflow's density is discontinuous: a cell's values can all lie on one side of the
+        # level and its neighbour's on the other. The isosurface is taken on the vertex
+        # averages, so it stays one connected sheet instead of breaking up cell by cell.
+        import pyvista as pv
+        import render_density
+
+        box = (0.0, DOMAIN_3D[0], 0.0, DOMAIN_3D[1], 0.0, DOMAIN_3D[2])
+        mesh = pv.read(self.out / "fields" / "fields_000000.vtu")
+        cells = mesh.cells_dict[pv.CellType.TETRA]
+        centre_z = np.asarray(mesh.points)[cells].mean(axis=1)[:, 2]
+        jump = np.where(centre_z > DOMAIN_3D[2] / 2, 3.0, 1.0)  # per cell, no ramp inside
+        values = np.empty(mesh.n_points)
+        values[cells.ravel()] = np.repeat(jump, 4)
+        mesh.point_data["density"] = values
+        surface = render_density.IsoRenderer(pv, box, "density", 2.0).surface(mesh)
+        self.assertGreater(surface.n_cells, 0)
+        self.assertEqual(surface.connectivity().point_data["RegionId"].max(), 0)
+        self.assertGreater(min(np.ptp(surface.points[:, 0]), np.ptp(surface.points[:, 1])), 0.99)
+
     def test_particles_are_refused_in_3d(self):
         r = self.render("--source", "particles")
         self.assertEqual(r.returncode, 2, r.stderr)
