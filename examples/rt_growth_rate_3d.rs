@@ -55,7 +55,7 @@ fn main() {
     };
     let bar = pmflow::app::progress::bar(0);
     let start = std::time::Instant::now();
-    let fits = growth_rate_3d(&case, 10, t0, t1, |s, steps| {
+    let fits = growth_rate_3d(&case, 1, t0, t1, |s, steps| {
         bar.set_length(steps as u64);
         bar.set_position(s as u64);
     })

@@ -416,6 +416,14 @@ fn bad_3d_two_phase_cases_exit_2_naming_the_key() {
             );
         }
     }
+    // a box whose factors cannot fit is refused before anything is built or written
+    let (code, err) = check_text(
+        &dir,
+        "huge.toml",
+        RT_3D,
+        &["--set", "mesh.cells=[60,60,120]"],
+    );
+    assert_input_error(code, &err, &["estimated", "mesh.cells"]);
     // the coarse case resolves under check, with its memory estimate
     let (code, err) = check_text(&dir, "good.toml", RT_3D, &[]);
     assert_eq!(code, 0, "{err}");
@@ -514,6 +522,8 @@ fn pulse_3d_convergence_writes_the_2d_columns_and_conserves() {
             "particles.lattice=[10,10,10]",
             "time.t_end=0.4",
             "convergence.levels=2",
+            // each order from its own coarsest mesh, as the shipped case does
+            "convergence.cells_per_k=[[4,4,4],[2,2,2]]",
         ],
         &pmflow::app::scalar::CONVERGENCE_COLUMNS,
     );
@@ -522,8 +532,18 @@ fn pulse_3d_convergence_writes_the_2d_columns_and_conserves() {
         assert!(r[6] <= 1e-13, "eq. (14) residual {r:?}");
         assert!(r[7] <= 1e-14, "mass error {r:?}");
     }
-    assert_eq!((rows[1][0], rows[1][1], rows[1][3]), (1.0, 384.0, 8000.0));
-    assert!(rows[1][5] > 0.5, "k = 1 rate {:?}", rows[1]);
+    // k, cells, particles: the lattice keeps 5 points per cube and direction
+    let sizes: Vec<(f64, f64, f64)> = rows.iter().map(|r| (r[0], r[1], r[3])).collect();
+    assert_eq!(
+        sizes,
+        [
+            (1.0, 384.0, 8000.0),
+            (1.0, 3072.0, 64000.0),
+            (2.0, 48.0, 1000.0),
+            (2.0, 384.0, 8000.0)
+        ]
+    );
+    assert!(rows[1][5] > 1.0, "k = 1 rate {:?}", rows[1]);
     assert!(rows[3][5] > 1.5, "k = 2 rate {:?}", rows[3]);
 }
 
@@ -598,6 +618,19 @@ fn bad_3d_cases_exit_2_naming_the_key() {
             "axis.toml",
             PULSE_3D.replace("periodic = [\"x\", \"y\", \"z\"]", "periodic = [\"w\"]"),
             vec!["periodic"],
+        ),
+        (
+            "cells_per_k.toml",
+            PULSE_3D.replace(
+                "cells_per_k = [[4, 4, 4], [3, 3, 3]]",
+                "cells_per_k = [[4, 4, 4]]",
+            ),
+            vec!["convergence.cells_per_k", "each of the 2 orders"],
+        ),
+        (
+            "cells_per_k_lattice.toml",
+            PULSE_3D.replace("lattice = [15, 15, 15]", "lattice = [16, 16, 16]"),
+            vec!["convergence.cells_per_k", "points per cube"],
         ),
         (
             "velocity.toml",

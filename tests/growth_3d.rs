@@ -4,9 +4,10 @@
 //!
 //! Measured with `examples/rt_growth_rate_3d` (window t ∈ [1.3, 2.3], Δt = 0.02, 20 random
 //! particles per tetrahedron, ζ = 50/h, a W × W × 2W box with the interface at mid-height):
-//! k = 2 on 6 × 6 × 12 cubes gives 0.961 and 0.955 of linear theory for the x and y modes;
-//! k = 1 is noisier and under-resolved at the meshes a test can afford (0.91 / 0.81 on
-//! 6 × 6 × 12, 0.85 / 0.87 on 8 × 8 × 16). The test runs the k = 2 mesh and asserts 10 %.
+//! k = 2 on 6 × 6 × 12 cubes gives 0.961 and 0.955 of linear theory for the x and y modes
+//! with η sampled every 10 steps, 0.934 and 0.969 sampled every step (this test); k = 1 is
+//! noisier and under-resolved at the meshes a test can afford (0.91 / 0.81 on 6 × 6 × 12,
+//! 0.85 / 0.87 on 8 × 8 × 16). The test runs the k = 2 mesh and asserts 10 %.
 
 use pmflow::app::config::load_case_3d;
 use pmflow::app::growth::{growth_rate_3d, LINEAR_THEORY_RATE};
@@ -29,7 +30,7 @@ fn both_modes_grow_within_10_percent_of_linear_theory_at_k2() {
     .map(String::from)
     .to_vec();
     let case = load_case_3d(path, &text, &sets).unwrap().unwrap();
-    let fits = growth_rate_3d(&case, 5, 1.3, 2.3, |_, _| {}).unwrap();
+    let fits = growth_rate_3d(&case, 1, 1.3, 2.3, |_, _| {}).unwrap();
     for (fit, axis) in fits.iter().zip(["x", "y"]) {
         let ratio = fit.rate / LINEAR_THEORY_RATE;
         println!("mode {axis}: rate {:.4}, ratio {ratio:.4}", fit.rate);

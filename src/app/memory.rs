@@ -327,21 +327,19 @@ pub fn estimate_study_peak_bytes(config: &CaseConfig, threads: usize) -> u64 {
         return estimate_peak_bytes(config);
     };
     let mut runs: Vec<f64> = Vec::new();
-    for &k in &conv.k {
-        for level in 0..conv.levels {
-            let mut c = config.clone();
-            c.discretisation.k = k;
-            // sizes in f64 (a refined usize could overflow); the estimate only reads them
-            let e = match config.refined_sizes(level) {
-                Some(r) => {
-                    c.mesh.cells = r.mesh.cells;
-                    c.particles.lattice = r.particles.lattice;
-                    estimate(&c).total() - BASELINE_BYTES
-                }
-                None => f64::INFINITY,
-            };
-            runs.push(e);
-        }
+    for (k, level) in conv.runs() {
+        let mut c = config.clone();
+        c.discretisation.k = k;
+        // sizes in f64 (a refined usize could overflow); the estimate only reads them
+        let e = match config.refined_sizes(level) {
+            Some(r) => {
+                c.mesh.cells = r.mesh.cells;
+                c.particles.lattice = r.particles.lattice;
+                estimate(&c).total() - BASELINE_BYTES
+            }
+            None => f64::INFINITY,
+        };
+        runs.push(e);
     }
     runs.sort_by(|a, b| b.total_cmp(a));
     to_bytes(BASELINE_BYTES + runs.iter().take(threads.max(1)).sum::<f64>())
@@ -458,7 +456,8 @@ pub fn check_report(config: &CaseConfig) -> Result<String, AppError> {
 /// dissection): `nnz(L) = c n^{4/3}`, `c` of the projections and of Stokes. Measured with
 /// `pmflow bench cases/rayleigh_taylor_3d.toml` (`factor_nonzeros`) on 4 × 4 × 16, 6 × 6 × 24
 /// and 8 × 8 × 32 cubes: projections `c` = 6.3, 6.2, 6.4; Stokes 10.1, 10.3, 11.1 (rising
-/// slowly, taken above the last).
+/// slowly, taken above the last). At 12 × 12 × 48 cubes the fit gives 101 M and 201 M
+/// entries for the measured 95.7 M and 189.6 M.
 const FILL_3D: [f64; 2] = [6.4, 11.5];
 /// Bytes per tetrahedron of everything but the particles and the factors (mesh, fields, the
 /// three systems' patterns and per-cell condensed matrices and records): the peak RSS of the
@@ -491,6 +490,7 @@ pub fn estimate_3d(case: &Case3d) -> MemoryEstimate {
     MemoryEstimate {
         baseline: BASELINE_BYTES,
         particles: per_particle * particles,
+        // the mesh and the fields are in the per-tetrahedron bytes of `systems`
         mesh: 0.0,
         systems: BYTES_PER_TETRAHEDRON_3D * cell_scale * tets,
         // values, row indices of the supernodes, solve workspace
@@ -560,6 +560,22 @@ mod tests {
         }
         let huge = estimate_stokes_study_bytes(&[4, 1 << 40], &[1], Diagonal::Right, true);
         assert!(huge > 1 << 50);
+    }
+
+    #[test]
+    fn estimate_3d_covers_the_measured_peaks() {
+        // pmflow bench cases/rayleigh_taylor_3d.toml --set mesh.cells=[…]: peak RSS
+        // 0.126 / 0.477 / 1.302 / 5.335 GB on 4×4×16 / 6×6×24 / 8×8×32 / 12×12×48 cubes
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/rayleigh_taylor_3d.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        for (n, measured) in [(4, 0.126e9), (6, 0.477e9), (8, 1.302e9), (12, 5.335e9)] {
+            let sets = vec![format!("mesh.cells=[{n},{n},{}]", 4 * n)];
+            let case = crate::app::config::load_case_3d(&path, &text, &sets)
+                .unwrap()
+                .unwrap();
+            let e = estimate_3d(&case).total();
+            assert!((0.95..1.25).contains(&(e / measured)), "{n}: {e:.3e}");
+        }
     }
 
     #[test]

@@ -586,11 +586,7 @@ fn study_table(
     run_job: impl Fn(usize, usize) -> Result<(f64, ScalarRunResult), AppError> + Sync,
     on_update: impl FnMut(&[ConvergenceRow]) -> Result<(), AppError> + Send,
 ) -> Result<Vec<ConvergenceRow>, AppError> {
-    let jobs: Vec<(usize, usize)> = conv
-        .k
-        .iter()
-        .flat_map(|&k| (0..conv.levels).map(move |level| (k, level)))
-        .collect();
+    let jobs: Vec<(usize, usize)> = conv.runs();
     let cost = |&(k, level): &(usize, usize)| cost(k, level);
     let nbins = rayon::current_num_threads().clamp(1, jobs.len().max(1));
     let mut order: Vec<usize> = (0..jobs.len()).collect();

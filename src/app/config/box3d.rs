@@ -352,14 +352,40 @@ impl Case3d {
             .and_then(|l| 1usize.checked_shl(l))?;
         let mut c = self.clone();
         c.discretisation.k = k;
-        for (dst, src) in c.mesh.cells.iter_mut().zip(self.mesh.cells) {
+        let (cells, lattice) = self.base_sizes(k)?;
+        for (dst, src) in c.mesh.cells.iter_mut().zip(cells) {
             *dst = src.checked_mul(s)?;
         }
-        for (dst, src) in c.particles.lattice.iter_mut().zip(self.particles.lattice) {
+        for (dst, src) in c.particles.lattice.iter_mut().zip(lattice) {
             *dst = src.checked_mul(s)?;
         }
         c.time.dt = self.time.dt / s as f64;
         Some(c)
+    }
+
+    /// The level-0 `mesh.cells` and `particles.lattice` of order `k`: those of the case, or
+    /// `convergence.cells_per_k` with the lattice scaled to the same points per cube (`None`
+    /// when that is not a whole number or overflows).
+    pub fn base_sizes(&self, k: usize) -> Option<([usize; 3], [usize; 3])> {
+        let per_k = self.convergence.as_ref().and_then(|conv| {
+            let i = conv.k.iter().position(|&kk| kk == k)?;
+            conv.cells_per_k.as_ref().and_then(|c| c.get(i).copied())
+        });
+        let Some(cells) = per_k else {
+            return Some((self.mesh.cells, self.particles.lattice));
+        };
+        if self.particles.layout != Layout::Lattice {
+            return Some((cells, self.particles.lattice));
+        }
+        let mut lattice = [0; 3];
+        for d in 0..3 {
+            let scaled = self.particles.lattice[d].checked_mul(cells[d])?;
+            if self.mesh.cells[d] == 0 || scaled % self.mesh.cells[d] != 0 {
+                return None;
+            }
+            lattice[d] = scaled / self.mesh.cells[d];
+        }
+        Some((cells, lattice))
     }
 
     /// Number of particles the seeding creates; `None` on overflow or beyond
@@ -413,24 +439,51 @@ impl Case3d {
                 );
             }
             conv.validate_levels()?;
-            let finest = self.refined(1, conv.levels - 1);
-            let fits = finest
-                .as_ref()
-                .is_some_and(|f| f.mesh.num_tetrahedra().is_some_and(|t| t <= MAX_TETRAHEDRA));
-            if !fits {
-                return fail(
-                    "convergence.levels",
-                    format!(
-                        "{} levels refine mesh.cells = {:?} beyond {MAX_TETRAHEDRA} tetrahedra",
-                        conv.levels, self.mesh.cells
-                    ),
-                );
+            if let Some(per_k) = &conv.cells_per_k {
+                if per_k.len() != conv.k.len() || per_k.iter().any(|c| c.contains(&0)) {
+                    return fail(
+                        "convergence.cells_per_k",
+                        format!(
+                            "must give [nx, ny, nz] (each ≥ 1) for each of the {} orders of \
+                             convergence.k, got {per_k:?}",
+                            conv.k.len()
+                        ),
+                    );
+                }
+                for (i, &k) in conv.k.iter().enumerate() {
+                    if self.particles.layout == Layout::Lattice && self.base_sizes(k).is_none() {
+                        return fail(
+                            "convergence.cells_per_k",
+                            format!(
+                                "{:?} (k = {k}) does not keep the lattice's points per cube: \
+                                 particles.lattice = {:?} over mesh.cells = {:?} times it must \
+                                 be whole numbers",
+                                per_k[i], self.particles.lattice, self.mesh.cells
+                            ),
+                        );
+                    }
+                }
             }
-            if finest.as_ref().and_then(Case3d::num_particles).is_none() {
-                return fail(
-                    "convergence.levels",
-                    format!("{} levels refine the particles too far", conv.levels),
-                );
+            for &k in &conv.k {
+                let finest = self.refined(k, conv.levels - 1);
+                let fits = finest
+                    .as_ref()
+                    .is_some_and(|f| f.mesh.num_tetrahedra().is_some_and(|t| t <= MAX_TETRAHEDRA));
+                if !fits {
+                    return fail(
+                        "convergence.levels",
+                        format!(
+                            "{} levels refine mesh.cells = {:?} beyond {MAX_TETRAHEDRA} tetrahedra",
+                            conv.levels, self.mesh.cells
+                        ),
+                    );
+                }
+                if finest.as_ref().and_then(Case3d::num_particles).is_none() {
+                    return fail(
+                        "convergence.levels",
+                        format!("{} levels refine the particles too far", conv.levels),
+                    );
+                }
             }
         }
         self.solver.validate()

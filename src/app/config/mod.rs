@@ -446,6 +446,21 @@ pub struct ConvergenceConfig {
     pub levels: usize,
     /// Polynomial orders to study.
     pub k: Vec<usize>,
+    /// 3D studies: the level-0 `mesh.cells` of each order in `k`, in its order (optional;
+    /// default `mesh.cells` for every order); the lattice keeps its points per cube, so
+    /// `particles.lattice` times these cells over `mesh.cells` must be whole numbers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cells_per_k: Option<Vec<[usize; 3]>>,
+}
+
+impl ConvergenceConfig {
+    /// Every run of the study as `(k, level)`, order by order.
+    pub fn runs(&self) -> Vec<(usize, usize)> {
+        self.k
+            .iter()
+            .flat_map(|&k| (0..self.levels).map(move |level| (k, level)))
+            .collect()
+    }
 }
 
 /// `[fluid]`: the two fluids' densities, their viscosity (either `nu`, or `mu_light` and

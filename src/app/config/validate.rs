@@ -626,6 +626,12 @@ impl ConvergenceConfig {
     /// 2–8 levels of a structured mesh whose finest level fits, orders 1–3.
     pub fn validate(&self, case: &CaseConfig) -> Check {
         self.validate_levels()?;
+        if self.cells_per_k.is_some() {
+            return fail(
+                "convergence.cells_per_k",
+                "is for 3D studies (a [mesh] domain with three entries per corner)",
+            );
+        }
         if case.mesh.file.is_some() {
             return fail(
                 "convergence",
