@@ -49,28 +49,16 @@ pub const TWO_PHASE_COLUMNS: [&str; 19] = [
 
 /// Diagnostics columns of a 3D two-phase run: [`TWO_PHASE_COLUMNS`] (heights along z, the
 /// `mode_amplitude` of the x mode), then the amplitude of the y mode (docs/design.md#output-folder).
-pub const TWO_PHASE_COLUMNS_3D: [&str; 20] = [
-    "step",
-    "time",
-    "dt",
-    "mass",
-    "mass_rel_change",
-    "local_mass_residual",
-    "rho_min",
-    "rho_max",
-    "div_u_max",
-    "kinetic_energy",
-    "bubble_y",
-    "spike_y",
-    "particles",
-    "wall_s",
-    "vrms",
-    "heavy_x_max",
-    "light_x_min",
-    "heavy_y_max",
-    "mode_amplitude",
-    "mode_amplitude_y",
-];
+pub const TWO_PHASE_COLUMNS_3D: [&str; 20] = {
+    let mut columns = [""; 20];
+    let mut i = 0;
+    while i < TWO_PHASE_COLUMNS.len() {
+        columns[i] = TWO_PHASE_COLUMNS[i];
+        i += 1;
+    }
+    columns[19] = "mode_amplitude_y";
+    columns
+};
 
 /// The Stokes boundary conditions of a case: `[boundaries]` by tag name; on a structured
 /// mesh the non-periodic sides default to no-slip and the periodic ones are `Periodic`.
