@@ -389,7 +389,14 @@ fn bad_3d_meshes_name_the_key() {
         ),
         (
             PULSE_3D.replace("name = \"pulse_3d\"", "name = \"x\"\nmodel = \"two_phase\""),
-            "model",
+            "two_phase.zeta_density",
+        ),
+        (
+            format!(
+                "{}[two_phase]\nzeta_density = 100.0\n",
+                PULSE_3D.replace("name = \"pulse_3d\"", "name = \"x\"\nmodel = \"two_phase\"")
+            ),
+            "transport",
         ),
         (
             format!("{PULSE_3D}[boundaries]\nleft = \"no_slip\"\n"),
