@@ -1,14 +1,21 @@
 //! Linear algebra (a leaf layer): small dense kernels for cell-local solves, fixed sparsity
 //! patterns with precomputed scatter positions, and sparse symmetric factorisations whose
-//! symbolic analysis is reused (docs/design.md#performance-architecture). No other layer names faer types.
+//! symbolic analysis is reused, behind one [`LinearSolver`] with a faer or PETSc back-end (docs/design.md#performance-architecture). No other layer names faer types.
 
 pub mod dense;
 mod factor;
 pub mod ordering;
+#[cfg(feature = "petsc")]
+mod petsc;
+mod solver;
 pub mod sparse;
 
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
 pub use ordering::{dissect, metis_dissect, nested_dissection, Dissection, Ordering};
+pub use solver::{
+    check_petsc_options, Backend, LinearSolver, PETSC_AMG_OPTIONS, PETSC_AVAILABLE,
+    PETSC_DIRECT_OPTIONS, PETSC_FIELDSPLIT_OPTIONS,
+};
 pub use sparse::{
     exact_factor_nnz, Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo,
     SymmetricSolver,
@@ -28,6 +35,9 @@ pub enum LinalgError {
     /// The sparse factorisation failed.
     #[error("sparse factorisation failed: {0}")]
     Factorization(String),
+    /// PETSc reported an error, a Krylov solve did not converge, or PETSc is not built in.
+    #[error("PETSc: {0}")]
+    Petsc(String),
 }
 
 /// Test fixture: the bilinear-element pattern of an `n × n` grid of unit squares and the

@@ -1,0 +1,260 @@
+//! [`LinearSolver`]: one global symmetric system of a fixed [`ScatterPlan`] pattern, solved by
+//! the back-end a case chooses (docs/design.md#linear-solver-back-ends): faer's sparse
+//! direct factorisations ([`SymmetricSolver`], the default, no system dependency) or PETSc's
+//! Krylov solvers, algebraic multigrid and MUMPS (cargo feature `petsc`).
+
+use super::SymmetricSolver;
+use super::{Factorization, LinalgError, Ordering, ReusePolicy, ScatterPlan, SolveInfo};
+
+/// Which library solves the global systems.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum Backend {
+    /// faer's supernodal `LLᵀ` / `LDLᵀ` with a reused symbolic analysis.
+    #[default]
+    Faer,
+    /// PETSc (KSP + PC) configured by a run-time options string (cargo feature `petsc`).
+    Petsc {
+        /// PETSc options, e.g. `-ksp_type cg -pc_type hypre -ksp_rtol 1e-12`.
+        options: String,
+    },
+}
+
+impl Backend {
+    /// The faer back-end.
+    pub fn is_faer(&self) -> bool {
+        matches!(self, Backend::Faer)
+    }
+}
+
+/// PETSc options: CG preconditioned by hypre BoomerAMG, relative tolerance 1e-12. Suits the
+/// density projection, whose `ζ`-smoothing makes its facet system Laplacian-like (7–11
+/// iterations on the 2D Rayleigh–Taylor cases, 235 on the 3D one;
+/// docs/design.md#linear-solver-back-ends).
+pub const PETSC_AMG_OPTIONS: &str = "-ksp_type cg -ksp_rtol 1e-12 -pc_type hypre";
+/// PETSc options: MUMPS `LLᵀ` (SPD) or `LDLᵀ` (symmetric indefinite), one direct solve. The
+/// default of every system (measured fastest of the PETSc sets on pmflow's 2D and 3D cases;
+/// on the momentum projection, `ζ = 0`, BoomerAMG needs ~700 CG iterations).
+pub const PETSC_DIRECT_OPTIONS: &str =
+    "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps";
+/// PETSc options for the Stokes system without a factorisation: FGMRES with a full Schur
+/// complement field split, BoomerAMG on the facet-velocity block and on the `selfp`
+/// approximation of the facet-pressure Schur complement.
+pub const PETSC_FIELDSPLIT_OPTIONS: &str = "-ksp_type fgmres -ksp_rtol 1e-12 -pc_type fieldsplit \
+     -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full \
+     -pc_fieldsplit_schur_precondition selfp -fieldsplit_u_ksp_type preonly \
+     -fieldsplit_u_pc_type hypre -fieldsplit_p_ksp_type preonly -fieldsplit_p_pc_type hypre";
+
+/// Whether PETSc is compiled in (cargo feature `petsc`).
+pub const PETSC_AVAILABLE: bool = cfg!(feature = "petsc");
+
+/// The error of a build without the `petsc` feature asked for PETSc.
+#[cfg(not(feature = "petsc"))]
+fn petsc_missing() -> LinalgError {
+    LinalgError::Petsc(
+        "this pmflow was built without PETSc: install it (Debian: apt-get install petsc-dev \
+         libopenblas0-serial pkg-config libclang-dev) and build with \
+         `cargo build --release --features petsc`"
+            .into(),
+    )
+}
+
+/// A global symmetric system's solver, by back-end.
+pub struct LinearSolver {
+    engine: Engine,
+}
+
+enum Engine {
+    Faer(SymmetricSolver),
+    #[cfg(feature = "petsc")]
+    Petsc(Box<super::petsc::PetscSystem>),
+}
+
+impl LinearSolver {
+    /// Prepares the solver of the plan's pattern: faer's symbolic analysis in `ordering`
+    /// (`cell_points`: one point per cell, for geometric nested dissection), or a PETSc matrix
+    /// and KSP from the options (an `Ldlt` system gets the fields `u` (signs +1) and `p`
+    /// (signs −1) for `-pc_type fieldsplit`).
+    ///
+    /// # Errors
+    /// A failed symbolic analysis, a PETSc error, or PETSc asked for in a build without it.
+    pub fn new<const D: usize>(
+        plan: &ScatterPlan,
+        kind: Factorization,
+        ordering: Ordering,
+        cell_points: &[[f64; D]],
+        backend: &Backend,
+    ) -> Result<Self, LinalgError> {
+        match backend {
+            Backend::Faer => Ok(LinearSolver {
+                engine: Engine::Faer(SymmetricSolver::analyse_with(
+                    plan,
+                    kind,
+                    ordering,
+                    cell_points,
+                )?),
+            }),
+            #[cfg(feature = "petsc")]
+            Backend::Petsc { options } => {
+                use super::petsc::{PetscSystem, SystemKind};
+                let system = match kind {
+                    Factorization::Cholesky => SystemKind::Spd,
+                    Factorization::Ldlt { signs } => SystemKind::SaddlePoint {
+                        velocity: (0..signs.len()).filter(|&i| signs[i] > 0).collect(),
+                        pressure: (0..signs.len()).filter(|&i| signs[i] < 0).collect(),
+                    },
+                };
+                Ok(LinearSolver {
+                    engine: Engine::Petsc(Box::new(PetscSystem::new(plan, system, options)?)),
+                })
+            }
+            #[cfg(not(feature = "petsc"))]
+            Backend::Petsc { .. } => Err(petsc_missing()),
+        }
+    }
+
+    /// `[n₁, n₂, n_S]` when faer factors the matrix as two halves and a separator.
+    pub fn split_sizes(&self) -> Option<[usize; 3]> {
+        match &self.engine {
+            Engine::Faer(s) => s.split_sizes(),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(_) => None,
+        }
+    }
+
+    /// Stored entries of faer's factor (0 with PETSc, whose preconditioner is opaque).
+    pub fn factor_nnz(&self) -> usize {
+        match &self.engine {
+            Engine::Faer(s) => s.factor_nnz(),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(_) => 0,
+        }
+    }
+
+    /// Krylov iterations of the last solve (PETSc; `None` for faer's direct solves).
+    pub fn krylov_iterations(&self) -> Option<usize> {
+        match &self.engine {
+            Engine::Faer(_) => None,
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => Some(p.last_iterations),
+        }
+    }
+
+    /// The method in a few words (`"faer"`, or PETSc's `"cg + hypre"`).
+    pub fn description(&self) -> String {
+        match &self.engine {
+            Engine::Faer(_) => "faer".into(),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => p.description(),
+        }
+    }
+
+    /// Numeric factorisation (faer) or matrix copy and preconditioner set-up (PETSc) of the
+    /// matrix with this pattern and `values`.
+    ///
+    /// # Errors
+    /// A failed factorisation or preconditioner set-up.
+    pub fn factor(&mut self, values: &[f64]) -> Result<(), LinalgError> {
+        match &mut self.engine {
+            Engine::Faer(s) => s.factor(values),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => p.set_matrix(values),
+        }
+    }
+
+    /// Forgets the current factorisation (faer reuse).
+    pub fn invalidate(&mut self) {
+        match &mut self.engine {
+            Engine::Faer(s) => s.invalidate(),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(_) => {}
+        }
+    }
+
+    /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column.
+    ///
+    /// # Errors
+    /// A Krylov solve that did not converge (PETSc).
+    ///
+    /// # Panics
+    /// faer: if [`LinearSolver::factor`] has not succeeded.
+    pub fn solve_in_place(&mut self, rhs: &mut [f64], ncols: usize) -> Result<(), LinalgError> {
+        match &mut self.engine {
+            Engine::Faer(s) => {
+                s.solve_in_place(rhs, ncols);
+                Ok(())
+            }
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => p.solve(rhs, ncols),
+        }
+    }
+
+    /// [`SymmetricSolver::solve_reusing`] with faer. PETSc reuses nothing across matrices
+    /// (case files refuse the reuse keys with it): it sets the matrix up and solves.
+    ///
+    /// # Errors
+    /// A failed factorisation, set-up or solve.
+    pub fn solve_reusing(
+        &mut self,
+        plan: &ScatterPlan,
+        values: &[f64],
+        rhs: &mut [f64],
+        ncols: usize,
+        policy: &ReusePolicy,
+    ) -> Result<SolveInfo, LinalgError> {
+        match &mut self.engine {
+            Engine::Faer(s) => s.solve_reusing(plan, values, rhs, ncols, policy),
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => {
+                let start = std::time::Instant::now();
+                p.set_matrix(values)?;
+                let factor_seconds = start.elapsed().as_secs_f64();
+                p.solve(rhs, ncols)?;
+                Ok(SolveInfo {
+                    refactored: true,
+                    iterations: p.last_iterations,
+                    relative_residual: 0.0,
+                    factor_seconds,
+                    solve_seconds: start.elapsed().as_secs_f64() - factor_seconds,
+                })
+            }
+        }
+    }
+}
+
+/// Checks a PETSc options string on a small system of the given kind (`saddle`: two fields
+/// `u`, `p`): PETSc must accept every option and read each of them during set-up and solve.
+/// Case files call this before a run writes anything.
+///
+/// # Errors
+/// PETSc's message naming the bad option, or PETSc not built in.
+pub fn check_petsc_options(options: &str, saddle: bool) -> Result<(), LinalgError> {
+    // a chain of 2-dof elements, diagonally dominant: SPD, or quasi-definite with signs
+    // + (first two thirds) and − (last third)
+    let n = 24;
+    let cell_dofs: Vec<u32> = (0..n as u32 - 1).flat_map(|i| [i, i + 1]).collect();
+    let plan = ScatterPlan::build(n, 2, &cell_dofs);
+    let split = 2 * n / 3;
+    let sign = |i: usize| if saddle && i >= split { -1.0 } else { 1.0 };
+    let (col_ptr, row_idx) = plan.pattern();
+    let mut values = plan.zero_values();
+    for c in 0..n {
+        for k in col_ptr[c]..col_ptr[c + 1] {
+            values[k] = if row_idx[k] == c { 4.0 * sign(c) } else { 1.0 };
+        }
+    }
+    let kind = if saddle {
+        Factorization::Ldlt {
+            signs: (0..n).map(|i| sign(i) as i8).collect(),
+        }
+    } else {
+        Factorization::Cholesky
+    };
+    let points: Vec<[f64; 1]> = (0..n - 1).map(|i| [i as f64]).collect();
+    let backend = Backend::Petsc {
+        options: options.to_string(),
+    };
+    let mut solver = LinearSolver::new(&plan, kind, Ordering::Amd, &points, &backend)?;
+    solver.factor(&values)?;
+    let mut rhs = vec![1.0; n];
+    solver.solve_in_place(&mut rhs, 1)
+}
