@@ -86,7 +86,12 @@
 //! // ψ* = ψ_h^n, here the interpolant of the same function
 //! let old = DgField::interpolate(&mesh, &basis, 1, |x, v| v[0] = (6.0 * x[0]).sin() + 2.0);
 //!
-//! let params = PdeProjectionParams { beta: 1e-6, zeta: 0.0, ordering: Default::default() };
+//! let params = PdeProjectionParams {
+//!     beta: 1e-6,
+//!     zeta: 0.0,
+//!     ordering: Default::default(),
+//!     backend: Default::default(),
+//! };
 //! let mut projection = PdeProjection::new(&mesh, k, params).unwrap();
 //! let old_integrals = projection.cell_integrals(&old);
 //! let out = projection

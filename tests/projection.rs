@@ -72,6 +72,7 @@ fn pde_projection_with_zero_velocity_reproduces_polynomials() {
                 beta: 1e-6,
                 zeta: 0.0,
                 ordering: Default::default(),
+                backend: Default::default(),
             },
         )
         .unwrap();
@@ -213,6 +214,7 @@ fn pde_projection_accepts_sparse_cells_and_rejects_empty_ones() {
                 beta: 1e-6,
                 zeta,
                 ordering: Default::default(),
+                backend: Default::default(),
             },
         )
         .unwrap();
@@ -265,6 +267,7 @@ fn projection_honours_the_ordering() {
             beta: 1e-6,
             zeta: 20.0,
             ordering,
+            backend: Default::default(),
         };
         PdeProjection::new(&mesh, 1, params).unwrap().factor_nnz()
     };

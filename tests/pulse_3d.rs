@@ -56,6 +56,7 @@ fn run(k: usize, n: usize, lattice: usize, steps: usize, t_end: f64) -> Run {
         beta: 1e-6,
         zeta: 0.0,
         ordering: Default::default(),
+        backend: Default::default(),
     };
     let mut projection = PdeProjection::new_tetrahedron(&mesh, k, params).unwrap();
     // the factorisation of the first step preconditions the later ones (the 3D factorisation

@@ -82,6 +82,7 @@ fn rayleigh_taylor(n: usize, per_cell: usize, zeta: f64) -> TwoPhase<3, Tetrahed
         beta: 1e-6,
         zeta,
         ordering: Default::default(),
+        backend: Default::default(),
     };
     let params = TwoPhaseParams {
         viscosity: Viscosity::Kinematic(1.0 / 256.0),

@@ -325,9 +325,9 @@ impl<const D: usize, C: FlowCell<D>> TwoPhase<D, C> {
         let k = state.rho.degree;
         let err = |source| FlowError::Projection { step: 0, source };
         let mut density_projection =
-            PdeProjection::on(&mesh, k, params.density_projection).map_err(err)?;
+            PdeProjection::on(&mesh, k, params.density_projection.clone()).map_err(err)?;
         let mut momentum_projection =
-            PdeProjection::on(&mesh, k, params.momentum_projection).map_err(err)?;
+            PdeProjection::on(&mesh, k, params.momentum_projection.clone()).map_err(err)?;
         density_projection.set_reuse(params.reuse);
         momentum_projection.set_reuse(params.reuse);
         let basis = C::lagrange(k);

@@ -89,6 +89,8 @@ pub struct StokesParameters {
     pub reuse: Option<crate::linalg::ReusePolicy>,
     /// Fill-reducing ordering of the condensed system (nested dissection).
     pub ordering: crate::linalg::Ordering,
+    /// Back-end of the condensed solve (faer unless a case chooses PETSc).
+    pub backend: crate::linalg::Backend,
 }
 
 impl StokesParameters {
@@ -107,6 +109,7 @@ impl StokesParameters {
             residual_tolerance: 1e-10,
             reuse: None,
             ordering: crate::linalg::Ordering::NestedDissection,
+            backend: crate::linalg::Backend::Faer,
         }
     }
     /// Same, with the given facet velocity space.

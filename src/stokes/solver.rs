@@ -24,7 +24,7 @@ use super::element::{CoefficientDegrees, ElementTables, StokesCell};
 use super::spaces::StokesSpaces;
 use super::{StokesCoefficients, StokesError, StokesInputs, StokesParameters};
 use crate::fem::{CellTables, DgField, TraceSpace};
-use crate::linalg::{Factorization, GatherPlan, ScatterPlan, SymmetricSolver};
+use crate::linalg::{Factorization, GatherPlan, LinearSolver, ScatterPlan};
 use crate::mesh::{Mesh, ReferenceCell, Triangle};
 use std::sync::Arc;
 use std::time::Instant;
@@ -91,7 +91,7 @@ pub struct StokesSolver<const D: usize = 2, C: StokesCell<D> = Triangle> {
     plan: ScatterPlan,
     /// Assembly of the condensed matrix as a parallel gather (constraints of `boundary`).
     gather: GatherPlan,
-    linear: SymmetricSolver,
+    linear: LinearSolver,
     tables: Option<ElementTables<D>>,
     pressure_tables: CellTables<D>,
     mesh_summary: String,
@@ -194,11 +194,12 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
         }
         debug_assert_eq!(boundary.constraints.diagonal, 1.0);
         let start = Instant::now();
-        let linear = SymmetricSolver::analyse_with(
+        let linear = LinearSolver::new(
             &plan,
             Factorization::Ldlt { signs },
             params.ordering,
             &mesh.cell_centroids(),
+            &params.backend,
         )
         .map_err(StokesError::Factorization)?;
         let symbolic_seconds = start.elapsed().as_secs_f64();
@@ -277,11 +278,13 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
 
     /// Direct solve with the current factorisation and conditional refinement:
     /// `(x, solve s, relative residual, refinement steps)`.
-    fn direct_solve(&mut self) -> (Vec<f64>, f64, f64, usize) {
+    fn direct_solve(&mut self) -> Result<(Vec<f64>, f64, f64, usize), StokesError> {
         let start = Instant::now();
         let n = self.plan.num_dofs();
         let mut x = self.rhs.clone();
-        self.linear.solve_in_place(&mut x, 1);
+        self.linear
+            .solve_in_place(&mut x, 1)
+            .map_err(StokesError::Factorization)?;
         let (r, ax) = self.work.split_at_mut(n);
         let residual = |x: &[f64], r: &mut [f64], ax: &mut [f64]| {
             self.plan.matvec(&self.values, x, ax);
@@ -304,17 +307,19 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
             && (relative_residual.is_nan() || relative_residual > self.params.refinement_threshold)
         {
             // r holds b − A x
-            self.linear.solve_in_place(r, 1);
+            self.linear
+                .solve_in_place(r, 1)
+                .map_err(StokesError::Factorization)?;
             x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
             relative_residual = relative(residual(&x, r, ax));
             refinement_steps += 1;
         }
-        (
+        Ok((
             x,
             start.elapsed().as_secs_f64(),
             relative_residual,
             refinement_steps,
-        )
+        ))
     }
 
     fn check_mesh(&self, mesh: &Mesh<D, C>) -> Result<(), StokesError> {
@@ -539,7 +544,7 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
                     )
                 }
                 None => {
-                    let (x, solve_s, residual, steps) = self.direct_solve();
+                    let (x, solve_s, residual, steps) = self.direct_solve()?;
                     (x, prepared.factorisation_seconds, solve_s, residual, steps)
                 }
             };

@@ -39,7 +39,8 @@ use crate::fem::{
     LagrangeTetrahedron, LagrangeTriangle, TraceSpace,
 };
 use crate::linalg::{
-    Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo, SymmetricSolver,
+    Backend, Constraints, Factorization, GatherPlan, LinearSolver, ReusePolicy, ScatterPlan,
+    SolveInfo,
 };
 use crate::mesh::{Mesh, Tetrahedron, Triangle};
 use crate::projection::{ParticleView, ProjectionError};
@@ -47,7 +48,7 @@ use assemble::FixedTerms;
 use rayon::prelude::*;
 
 /// Parameters of the projection (docs/method.md#pde-constrained-projection).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PdeProjectionParams {
     /// Facet penalty `β` (reference 1e-6).
     pub beta: f64,
@@ -56,6 +57,9 @@ pub struct PdeProjectionParams {
     /// Fill-reducing ordering of the global facet system.
     #[serde(default)]
     pub ordering: crate::linalg::Ordering,
+    /// Back-end of the global facet solve (faer unless a case chooses PETSc).
+    #[serde(skip)]
+    pub backend: Backend,
 }
 
 /// The Lagrange basis of the cell `C` (`LagrangeTriangle`, `LagrangeTetrahedron`).
@@ -161,7 +165,7 @@ pub struct PdeProjection<const D: usize = 2, C: LagrangeCell<D> = Triangle> {
     plan: ScatterPlan,
     /// The unconstrained matrix assembly as a parallel gather.
     gather: GatherPlan,
-    solver: SymmetricSolver,
+    solver: LinearSolver,
     /// Flux `(a·n) w̄` at facet points: `[(c * C::NUM_FACETS + j) * nq + q]`.
     flux: Vec<f64>,
     condensed: Vec<f64>,
@@ -317,11 +321,12 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
             }
         }
         let plan = ScatterPlan::build(trace.num_dofs, nfd, trace.all_cell_dofs());
-        let solver = SymmetricSolver::analyse_with(
+        let solver = LinearSolver::new(
             &plan,
             Factorization::Cholesky,
             params.ordering,
             &mesh.cell_centroids(),
+            &params.backend,
         )
         .map_err(|e| ProjectionError::Solver(e.to_string()))?;
         let nc = mesh.num_cells();
@@ -446,6 +451,7 @@ mod tests_3d {
             beta: 1e-6,
             zeta: 0.0,
             ordering: crate::linalg::Ordering::default(),
+            backend: Backend::Faer,
         };
         let mut proj = PdeProjection::new_tetrahedron(&mesh, k, params).expect("projection");
         let mut particles = seed::random_per_cell(&mesh, 30, 9);

@@ -37,7 +37,9 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
                     .map_err(|e| ProjectionError::Solver(e.to_string()))?;
                 let t_factor = t1.elapsed().as_secs_f64();
                 let t2 = Instant::now();
-                self.solver.solve_in_place(&mut rhs, dim);
+                self.solver
+                    .solve_in_place(&mut rhs, dim)
+                    .map_err(|e| ProjectionError::Solver(e.to_string()))?;
                 self.last_solve = SolveInfo {
                     refactored: true,
                     ..Default::default()
