@@ -695,3 +695,30 @@ fn bad_3d_cases_exit_2_naming_the_key() {
     let (code, err) = check_text(&dir, "good.toml", PULSE_3D, &[]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// `[solver] backend` and `petsc_options`: options strings without the PETSc back-end, PETSc
+/// in a build without it, and faer's reuse keys with PETSc all exit 2 naming the key.
+#[test]
+fn solver_backend_keys_exit_2_naming_the_key() {
+    let dir = temp_dir("backend");
+    let with = |sets: &[&str]| {
+        let extra: Vec<&str> = sets.iter().flat_map(|s| ["--set", *s]).collect();
+        check_text(&dir, "pulse.toml", PULSE, &extra)
+    };
+    let (code, err) = with(&["solver.petsc_options.density=\"-ksp_type cg\""]);
+    assert_input_error(code, &err, &["solver.petsc_options", "petsc"]);
+    let (code, err) = with(&["solver.backend=\"mumps\""]);
+    assert_input_error(code, &err, &["backend", "mumps"]);
+    if cfg!(feature = "petsc") {
+        let (code, err) = with(&[
+            "solver.backend=\"petsc\"",
+            "solver.reuse_projection_factorisation=true",
+        ]);
+        assert_input_error(code, &err, &["solver.reuse_projection_factorisation"]);
+        let (code, err) = with(&["solver.backend=\"petsc\""]);
+        assert_eq!(code, 0, "{err}");
+    } else {
+        let (code, err) = with(&["solver.backend=\"petsc\""]);
+        assert_input_error(code, &err, &["solver.backend", "--features petsc"]);
+    }
+}

@@ -3,7 +3,7 @@
 
 use super::checkpoint::Checkpoint;
 use super::config::Case3d;
-use super::config::{CaseConfig, InitialScalar, Layout, TransportConfig};
+use super::config::{CaseConfig, GlobalSystem, InitialScalar, Layout, TransportConfig};
 use super::output::{f, i, Snapshots};
 use super::run::{RunOutcome, RunTotals, Simulation, StepRecord};
 use super::{AppError, RunOptions};
@@ -103,6 +103,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
         beta: config.projection.beta,
         zeta: config.projection.zeta,
         ordering: config.solver.ordering_for(&config.mesh),
+        backend: config.solver.backend_for(GlobalSystem::Density),
     };
     Ok(ScalarTransport::new(
         mesh,
@@ -557,6 +558,7 @@ pub fn build_scalar_3d(config: &Case3d) -> Result<ScalarTransport<3, Tetrahedron
             .solver
             .ordering
             .unwrap_or(crate::linalg::Ordering::NestedDissection),
+        backend: config.solver.backend_for(GlobalSystem::Density),
     };
     let mut projection = PdeProjection::new_tetrahedron(&mesh, k, params)
         .map_err(|source| AppError::from(crate::flow::FlowError::Projection { step: 0, source }))?;

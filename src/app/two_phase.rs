@@ -3,8 +3,8 @@
 
 use super::checkpoint::{particle_blocks, restore_block, restore_particles, Checkpoint};
 use super::config::{
-    Case3d, CaseConfig, FacetVelocity, InitialDensity, Integrator, Layout, SolverConfig,
-    StokesConfig, TwoPhaseConfig, Wall,
+    Case3d, CaseConfig, FacetVelocity, GlobalSystem, InitialDensity, Integrator, Layout,
+    SolverConfig, StokesConfig, TwoPhaseConfig, Wall,
 };
 use super::diagnostics::{RunDiagnostics, StepDiagnostics};
 use super::output::{f, i, Snapshots};
@@ -265,6 +265,7 @@ fn build<const D: usize, C: FlowCell<D>>(
     sp.free_slip_penalty = s.stokes.free_slip_penalty;
     sp.reuse = s.solver.stokes_reuse_policy();
     sp.ordering = s.ordering;
+    sp.backend = s.solver.backend_for(GlobalSystem::Stokes);
     let stokes = StokesSolver::new(&*mesh, sp, &s.bcs)
         .map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
     let facet_space = stokes.spaces().facet_velocity.clone();
@@ -291,11 +292,13 @@ fn build<const D: usize, C: FlowCell<D>>(
             beta: s.beta,
             zeta: tp.zeta_density,
             ordering: s.ordering,
+            backend: s.solver.backend_for(GlobalSystem::Density),
         },
         momentum_projection: PdeProjectionParams {
             beta: s.beta,
             zeta: 0.0,
             ordering: s.ordering,
+            backend: s.solver.backend_for(GlobalSystem::Momentum),
         },
         flux: tp.projection_flux,
         stokes_density: tp.stokes_density,

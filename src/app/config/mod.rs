@@ -718,6 +718,106 @@ pub struct SolverConfig {
     /// before this key existed still match.)
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ordering: Option<crate::linalg::Ordering>,
+    /// Back-end of the global systems: `"faer"` (default: embedded sparse direct solvers) or
+    /// `"petsc"` (PETSc's Krylov solvers, AMG and MUMPS; needs a build with
+    /// `--features petsc`). See docs/design.md#linear-solver-back-ends. (Not written when
+    /// `"faer"`, so that case hashes of earlier runs still match.)
+    #[serde(default, skip_serializing_if = "BackendName::is_faer")]
+    pub backend: BackendName,
+    /// `[solver.petsc_options]`: the PETSc options of each system (`backend = "petsc"`
+    /// only); a system without a string gets the set measured best for it.
+    #[serde(default, skip_serializing_if = "PetscOptionsConfig::is_empty")]
+    pub petsc_options: PetscOptionsConfig,
+}
+
+/// `solver.backend`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendName {
+    /// faer's sparse direct solvers.
+    #[default]
+    Faer,
+    /// PETSc (cargo feature `petsc`).
+    Petsc,
+}
+
+impl BackendName {
+    /// The default back-end.
+    pub fn is_faer(&self) -> bool {
+        *self == BackendName::Faer
+    }
+}
+
+/// `[solver.petsc_options]`: PETSc options strings, e.g.
+/// `density = "-ksp_type cg -pc_type hypre -ksp_rtol 1e-12"`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PetscOptionsConfig {
+    /// The density projection (also the projection of a scalar-transport case); default
+    /// [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS; [`crate::linalg::PETSC_AMG_OPTIONS`]
+    /// is the multigrid set).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub density: Option<String>,
+    /// The momentum projection; default [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub momentum: Option<String>,
+    /// The condensed Stokes system; default [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS
+    /// `LDLᵀ`; [`crate::linalg::PETSC_FIELDSPLIT_OPTIONS`] avoids the factorisation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stokes: Option<String>,
+}
+
+impl PetscOptionsConfig {
+    /// No string given.
+    pub fn is_empty(&self) -> bool {
+        self.density.is_none() && self.momentum.is_none() && self.stokes.is_none()
+    }
+}
+
+/// One of the global systems of a run, for [`SolverConfig::backend_for`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GlobalSystem {
+    /// The density (or scalar) projection.
+    Density,
+    /// The momentum projection.
+    Momentum,
+    /// The condensed Stokes system.
+    Stokes,
+}
+
+impl GlobalSystem {
+    /// The key of its options string.
+    pub fn key(self) -> &'static str {
+        match self {
+            GlobalSystem::Density => "solver.petsc_options.density",
+            GlobalSystem::Momentum => "solver.petsc_options.momentum",
+            GlobalSystem::Stokes => "solver.petsc_options.stokes",
+        }
+    }
+}
+
+impl SolverConfig {
+    /// The back-end of `system`: faer, or PETSc with the system's options string (or the set
+    /// measured best for its kind).
+    pub fn backend_for(&self, system: GlobalSystem) -> crate::linalg::Backend {
+        use crate::linalg::{Backend, PETSC_DIRECT_OPTIONS};
+        match self.backend {
+            BackendName::Faer => Backend::Faer,
+            BackendName::Petsc => {
+                let o = &self.petsc_options;
+                let given = match system {
+                    GlobalSystem::Density => &o.density,
+                    GlobalSystem::Momentum => &o.momentum,
+                    GlobalSystem::Stokes => &o.stokes,
+                };
+                Backend::Petsc {
+                    options: given
+                        .clone()
+                        .unwrap_or_else(|| PETSC_DIRECT_OPTIONS.to_string()),
+                }
+            }
+        }
+    }
 }
 
 impl SolverConfig {
@@ -753,6 +853,8 @@ impl Default for SolverConfig {
             max_iterations: default_max_iterations(),
             max_age: default_max_age(),
             ordering: Default::default(),
+            backend: BackendName::Faer,
+            petsc_options: PetscOptionsConfig::default(),
         }
     }
 }

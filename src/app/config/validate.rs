@@ -688,6 +688,61 @@ impl SolverConfig {
         if self.max_age == 0 {
             return fail("solver.max_age", "must be ≥ 1, got 0");
         }
+        self.validate_backend()
+    }
+
+    /// `backend = "petsc"` needs a build with PETSc, takes no faer reuse, and every options
+    /// string must be accepted (and read) by PETSc on a small system of its kind; options
+    /// strings without `backend = "petsc"` are refused (they would be ignored).
+    pub(crate) fn validate_backend(&self) -> Check {
+        use super::{BackendName, GlobalSystem};
+        let o = &self.petsc_options;
+        if self.backend == BackendName::Faer {
+            if !o.is_empty() {
+                return fail(
+                    "solver.petsc_options",
+                    "applies to backend = \"petsc\" only (the faer back-end takes no options)",
+                );
+            }
+            return Ok(());
+        }
+        if !crate::linalg::PETSC_AVAILABLE {
+            return fail(
+                "solver.backend",
+                "\"petsc\" needs a pmflow built with PETSc: install it (Debian: apt-get install \
+                 petsc-dev libopenblas0-serial pkg-config libclang-dev) and build with \
+                 `cargo build --release --features petsc`",
+            );
+        }
+        for (on, key) in [
+            (
+                self.reuse_projection_factorisation,
+                "solver.reuse_projection_factorisation",
+            ),
+            (
+                self.reuse_stokes_factorisation,
+                "solver.reuse_stokes_factorisation",
+            ),
+        ] {
+            if on {
+                return fail(
+                    key,
+                    "reuses faer factorisations and does not apply to backend = \"petsc\"",
+                );
+            }
+        }
+        for system in [
+            GlobalSystem::Density,
+            GlobalSystem::Momentum,
+            GlobalSystem::Stokes,
+        ] {
+            if let crate::linalg::Backend::Petsc { options } = self.backend_for(system) {
+                let saddle = system == GlobalSystem::Stokes;
+                if let Err(e) = crate::linalg::check_petsc_options(&options, saddle) {
+                    return fail(system.key(), format!("{options:?}: {e}"));
+                }
+            }
+        }
         Ok(())
     }
 }

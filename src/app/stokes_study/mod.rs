@@ -26,6 +26,7 @@ use super::config::{parse_with_overrides, ConfigError};
 use super::output::OutputDir;
 use super::AppError;
 use crate::io;
+use crate::linalg::Backend;
 use crate::mesh::{cuboid, rectangle, MeshError};
 use crate::stokes::manufactured::{cube, solve_manufactured, ManufacturedResult};
 use crate::stokes::{StokesError, StokesParameters};
@@ -72,6 +73,7 @@ pub fn run(
         )));
     }
     let discretisation = &config.discretisation;
+    let backend = config.solver.backend().map_err(StudyError::Config)?;
     run_levels(
         &sizes,
         &ks,
@@ -79,7 +81,7 @@ pub fn run(
             let mesh = rectangle(config.mesh.domain, [n, n], config.mesh.diagonal, [false; 2])?;
             let r = solve_manufactured(
                 &mesh,
-                parameters(discretisation, k),
+                parameters(discretisation, k, &backend),
                 config.problem.manufactured(),
             )?;
             Ok((mesh.num_cells(), r))
@@ -117,12 +119,13 @@ pub fn run_cube(
         )));
     }
     let discretisation = &config.discretisation;
+    let backend = config.solver.backend().map_err(StudyError::Config)?;
     run_levels(
         &sizes,
         &ks,
         |k, n| {
             let mesh = cuboid(config.mesh.domain, [n; 3], [false; 3])?;
-            let r = cube::solve_steady(&mesh, parameters(discretisation, k))?;
+            let r = cube::solve_steady(&mesh, parameters(discretisation, k, &backend))?;
             Ok((mesh.num_cells(), r))
         },
         on_row,
@@ -132,9 +135,10 @@ pub fn run_cube(
 /// Largest cubes per direction of a 3D Stokes level (`6 n³` tetrahedra, one direct solve).
 pub const MAX_CUBES_PER_DIRECTION: usize = 32;
 
-/// The Stokes parameters of degree `k` from `[discretisation]`.
-fn parameters(d: &DiscretisationConfig, k: usize) -> StokesParameters {
+/// The Stokes parameters of degree `k` from `[discretisation]`, solved by `backend`.
+fn parameters(d: &DiscretisationConfig, k: usize, backend: &Backend) -> StokesParameters {
     let mut params = StokesParameters::new(k).with_facet_velocity(d.facet_velocity.into());
+    params.backend = backend.clone();
     if let Some(alpha) = d.alpha {
         params.penalty = alpha;
     }

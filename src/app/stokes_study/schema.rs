@@ -19,6 +19,51 @@ pub struct ConvergenceConfig {
     pub discretisation: DiscretisationConfig,
     /// Manufactured problem.
     pub problem: ProblemConfig,
+    /// `[solver]`: back-end of the Stokes solves.
+    #[serde(default, skip_serializing_if = "StudySolverConfig::is_default")]
+    pub solver: StudySolverConfig,
+}
+
+/// `[solver]` of a Stokes study: `backend = "faer" | "petsc"` and, with PETSc,
+/// `[solver.petsc_options] stokes = "…"` (the keys of a run case's `[solver]`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudySolverConfig {
+    /// `"faer"` (default) or `"petsc"`.
+    #[serde(default)]
+    pub backend: crate::app::config::BackendName,
+    /// PETSc options of the Stokes system (only `stokes` applies).
+    #[serde(default)]
+    pub petsc_options: crate::app::config::PetscOptionsConfig,
+}
+
+impl StudySolverConfig {
+    /// The faer default.
+    pub fn is_default(&self) -> bool {
+        *self == StudySolverConfig::default()
+    }
+
+    /// Validates the keys (as a run case's `[solver]`) and gives the Stokes back-end.
+    ///
+    /// # Errors
+    /// The key and the problem, as one line.
+    pub fn backend(&self) -> Result<crate::linalg::Backend, String> {
+        let o = &self.petsc_options;
+        if o.density.is_some() || o.momentum.is_some() {
+            return Err(
+                "key `solver.petsc_options`: a Stokes study has no projections; only `stokes` \
+                 applies"
+                    .into(),
+            );
+        }
+        let solver = crate::app::config::SolverConfig {
+            backend: self.backend,
+            petsc_options: self.petsc_options.clone(),
+            ..Default::default()
+        };
+        solver.validate().map_err(|e| e.to_string())?;
+        Ok(solver.backend_for(crate::app::config::GlobalSystem::Stokes))
+    }
 }
 
 /// `[mesh]`: the unit square split into `n × n` rectangles for each level.
@@ -189,6 +234,9 @@ pub struct CubeStudyConfig {
     pub discretisation: DiscretisationConfig,
     /// Manufactured problem.
     pub problem: CubeProblemConfig,
+    /// `[solver]`: back-end of the Stokes solves.
+    #[serde(default, skip_serializing_if = "StudySolverConfig::is_default")]
+    pub solver: StudySolverConfig,
 }
 
 /// `[mesh]` of a 3D study: the unit cube split into `n × n × n` cubes for each level.
