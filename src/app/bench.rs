@@ -156,6 +156,8 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
     };
     let [d, m, s] = sim.unknowns();
     let [fd, fm, fs] = sim.factor_nonzeros();
+    let [sd, sm, ss] = sim.solver_summaries();
+    let solver = |(method, its): &(String, Option<usize>)| serde_json::json!({"method": method, "krylov_iterations": its});
     let json = serde_json::json!({
         "case": case.name,
         "steps": steps,
@@ -178,6 +180,7 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         "factor_nonzeros": {"density": fd, "momentum": fm, "stokes": fs},
         "setup_s": setup_s,
         "warm_up_step_s": warm.total(),
+        "solvers": {"density": solver(&sd), "momentum": solver(&sm), "stokes": solver(&ss)},
     });
     io::json::write_json_atomic(&dir.join("bench.json"), &json)?;
     // the table is a view of bench.json: a closed or full stdout does not fail the bench
@@ -198,6 +201,19 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         "  set-up {setup_s:.3} s, warm-up step {:.3} s",
         warm.total()
     );
+    if sd.0 != "faer" || sm.0 != "faer" || ss.0 != "faer" {
+        let show = |(method, its): &(String, Option<usize>)| match its {
+            Some(n) => format!("{method} ({n} iterations)"),
+            None => method.clone(),
+        };
+        let _ = writeln!(
+            out,
+            "  solvers (last step) density {}, momentum {}, stokes {}",
+            show(&sd),
+            show(&sm),
+            show(&ss)
+        );
+    }
     for key in [
         "advect",
         "project_density",

@@ -393,6 +393,16 @@ impl<const D: usize, C: FlowCell<D>> TwoPhase<D, C> {
         ]
     }
 
+    /// The solvers of the density, momentum and Stokes systems: method and Krylov iterations
+    /// of the last solve (`None` for faer's direct solves).
+    pub fn solver_summaries(&self) -> [(String, Option<usize>); 3] {
+        [
+            self.density_projection.solver_summary(),
+            self.momentum_projection.solver_summary(),
+            self.stokes.solver_summary(),
+        ]
+    }
+
     /// `∫_Ω ρ_h^n`.
     pub fn mass(&self) -> f64 {
         self.density_projection.integral(&self.state.rho)[0]

@@ -248,6 +248,12 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
     pub fn num_unknowns(&self) -> usize {
         self.plan.num_dofs()
     }
+    /// The condensed system's solver: its method in a few words and the Krylov iterations of
+    /// its last solve (`None` for a direct faer solve).
+    pub fn solver_summary(&self) -> (String, Option<usize>) {
+        (self.linear.description(), self.linear.krylov_iterations())
+    }
+
     /// Stored entries of the condensed system's pattern and of its factor (from the symbolic
     /// analysis): `[nnz(A), nnz(L)]`.
     pub fn nonzeros(&self) -> [usize; 2] {

@@ -403,6 +403,12 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
         self.solver.factor_nnz()
     }
 
+    /// The global solver: its method in a few words and the Krylov iterations of its last
+    /// solve (`None` for a direct faer solve).
+    pub fn solver_summary(&self) -> (String, Option<usize>) {
+        (self.solver.description(), self.solver.krylov_iterations())
+    }
+
     /// Number of global (facet) unknowns.
     pub fn num_unknowns(&self) -> usize {
         self.trace.num_dofs
