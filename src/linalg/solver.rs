@@ -36,13 +36,14 @@ pub const PETSC_AMG_OPTIONS: &str = "-ksp_type cg -ksp_rtol 1e-12 -pc_type hypre
 /// on the momentum projection, `ζ = 0`, BoomerAMG needs ~700 CG iterations).
 pub const PETSC_DIRECT_OPTIONS: &str =
     "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps";
-/// PETSc options for the Stokes system without a factorisation: FGMRES with a full Schur
-/// complement field split, BoomerAMG on the facet-velocity block and on the `selfp`
-/// approximation of the facet-pressure Schur complement.
+/// PETSc options for the Stokes system without a factorisation: FGMRES preconditioned by an
+/// upper-triangular Schur field split, GAMG on the facet-velocity block and on the
+/// facet-pressure block `A_pp` itself as the Schur-complement approximation (`a11`; 27
+/// iterations on the 2D coarse Rayleigh–Taylor case, 41 on the 3D one).
 pub const PETSC_FIELDSPLIT_OPTIONS: &str = "-ksp_type fgmres -ksp_rtol 1e-12 -pc_type fieldsplit \
-     -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type full \
-     -pc_fieldsplit_schur_precondition selfp -fieldsplit_u_ksp_type preonly \
-     -fieldsplit_u_pc_type hypre -fieldsplit_p_ksp_type preonly -fieldsplit_p_pc_type hypre";
+     -pc_fieldsplit_type schur -pc_fieldsplit_schur_fact_type upper \
+     -pc_fieldsplit_schur_precondition a11 -fieldsplit_u_ksp_type preonly \
+     -fieldsplit_u_pc_type gamg -fieldsplit_p_ksp_type preonly -fieldsplit_p_pc_type gamg";
 
 /// Whether PETSc is compiled in (cargo feature `petsc`).
 pub const PETSC_AVAILABLE: bool = cfg!(feature = "petsc");
