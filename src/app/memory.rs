@@ -31,10 +31,21 @@ use super::config::{Case3d, CaseConfig, FacetVelocity, Layout, Model};
 use super::AppError;
 use crate::mesh::Diagonal;
 
-/// Bytes of the process before any case data (binary, runtimes, thread stacks, arenas).
+/// Bytes of the process before any case data (binary, runtimes, thread stacks, arenas, and
+/// in a `petsc` build the linked libraries, [`LINKED_LIBRARY_BYTES`]).
 /// The rayon threads' own scratch is not itemised: 1 → 16 threads add 0.7 MB to a 4 × 16-cell
 /// bench and 3.5 MB to the coarse case's 125 MB (measured with `RAYON_NUM_THREADS`).
-pub const BASELINE_BYTES: f64 = 7.0 * 1024.0 * 1024.0;
+pub const BASELINE_BYTES: f64 = 7.0 * 1024.0 * 1024.0 + LINKED_LIBRARY_BYTES;
+
+/// Resident bytes of the shared libraries a `petsc` build links (PETSc, Open MPI, hypre, MUMPS,
+/// OpenBLAS, …), whether or not a case uses them: a 4 × 16-cell bench peaks at 39.5 MB with
+/// them and 12.9 MB without (an initialised PETSc adds 16 MB more, not itemised). 0 in the
+/// default build.
+pub const LINKED_LIBRARY_BYTES: f64 = if cfg!(feature = "petsc") {
+    27.0 * 1024.0 * 1024.0
+} else {
+    0.0
+};
 
 /// Fitted factor fill of the projection systems: `nnz(L) / n = a + b log₂ n` (k = 1).
 const PROJECTION_FILL: [f64; 2] = [7.50, 1.523];
