@@ -790,7 +790,23 @@ fn validate_case(c: &CaseConfig) -> Check {
     c.particles.validate(c)?;
     c.time.validate()?;
     match c.model_tables()? {
-        ModelTables::ScalarTransport(t) => t.validate()?,
+        ModelTables::ScalarTransport(t) => {
+            t.validate()?;
+            // a scalar-transport case has one global system, the projection's
+            let o = &c.solver.petsc_options;
+            for (given, key) in [
+                (o.momentum.is_some(), "solver.petsc_options.momentum"),
+                (o.stokes.is_some(), "solver.petsc_options.stokes"),
+            ] {
+                if given {
+                    return fail(
+                        key,
+                        "is an option of model = \"two_phase\"; a scalar-transport case \
+                         has one system, set by solver.petsc_options.density",
+                    );
+                }
+            }
+        }
         ModelTables::TwoPhase(tables) => validate_two_phase(c, tables)?,
     }
     if let Some(conv) = &c.convergence {
