@@ -236,8 +236,9 @@ pub enum StokesError {
         /// Which quantity.
         what: &'static str,
     },
-    /// The sparse factorisation of the condensed system failed.
-    #[error("condensed Stokes factorisation failed: {0}")]
+    /// The global solve of the condensed system failed (a factorisation, or a Krylov solve
+    /// that did not converge).
+    #[error("condensed Stokes solve failed: {0}")]
     Factorization(LinalgError),
     /// `solve_prepared` without a matching `prepare` (same `Δt` and coefficient degrees).
     #[error("Stokes solve without a matching prepare() of its matrix")]
