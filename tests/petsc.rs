@@ -228,6 +228,8 @@ fn coarse_rayleigh_taylor_with_iterative_solvers() {
             format!("solver.petsc_options.density=\"{PETSC_AMG_OPTIONS}\""),
             format!("solver.petsc_options.momentum=\"{MOMENTUM_ITERATIVE}\""),
             format!("solver.petsc_options.stokes=\"{PETSC_FIELDSPLIT_OPTIONS}\""),
+            // a momentum solve that fails must stop the run, not fall back to the l2 fit
+            "two_phase.momentum_fallback_l2=false".into(),
         ],
     );
     let drift = column(&petsc, "mass_rel_change");

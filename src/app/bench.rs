@@ -111,7 +111,11 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         ));
     }
     let mut warm = PhaseTimes::default();
-    sim.step(dt, &mut warm)?;
+    let r = sim.step(dt, &mut warm)?;
+    // steps whose momentum projection failed and fell back to the plain l2 fit: their
+    // timings are not those of the configured method, so the bench says so
+    let mut fallbacks = usize::from(r.momentum_fallback);
+    let mut first_fallback = r.momentum_fallback_error.map(|e| (r.step, e));
     let mut phases: Vec<PhaseTimes> = Vec::with_capacity(steps);
     let mut totals = Vec::with_capacity(steps);
     let mut last = None;
@@ -119,6 +123,10 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         let mut t = PhaseTimes::default();
         let start = Instant::now();
         let r = sim.step(dt, &mut t)?;
+        fallbacks += usize::from(r.momentum_fallback);
+        if first_fallback.is_none() {
+            first_fallback = r.momentum_fallback_error.clone().map(|e| (r.step, e));
+        }
         // the interface diagnostics and the per-step CSV row a run would write
         let t_diag = Instant::now();
         std::hint::black_box(diagnostics.evaluate(&sim));
@@ -149,6 +157,14 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         }
         phases.push(t);
         last = Some(r);
+    }
+    if let Some((step, e)) = &first_fallback {
+        super::console::warn(&format!(
+            "warning: the momentum projection failed in {fallbacks} of {} steps and fell back \
+             to the plain l2 fit (first at step {step}: {e}); its timings are not those of \
+             the configured solver",
+            steps + 1
+        ));
     }
     let med = |f: fn(&PhaseTimes) -> f64| {
         let mut v: Vec<f64> = phases.iter().map(f).collect();
@@ -181,6 +197,7 @@ fn bench_sim<const D: usize, C: FlowCell<D>>(
         "setup_s": setup_s,
         "warm_up_step_s": warm.total(),
         "solvers": {"density": solver(&sd), "momentum": solver(&sm), "stokes": solver(&ss)},
+        "momentum_fallbacks": fallbacks,
     });
     io::json::write_json_atomic(&dir.join("bench.json"), &json)?;
     // the table is a view of bench.json: a closed or full stdout does not fail the bench
