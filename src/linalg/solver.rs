@@ -229,9 +229,19 @@ impl LinearSolver {
 /// # Errors
 /// PETSc's message naming the bad option, or PETSc not built in.
 pub fn check_petsc_options(options: &str, saddle: bool) -> Result<(), LinalgError> {
-    // a chain of 2-dof elements, diagonally dominant: SPD, or quasi-definite with signs
-    // + (first two thirds) and − (last third)
-    let n = 24;
+    let (plan, kind, values) = chain_system(24, saddle);
+    let backend = Backend::Petsc {
+        options: options.to_string(),
+    };
+    let mut solver = LinearSolver::new::<1>(&plan, kind, Ordering::Amd, &[], &backend)?;
+    solver.factor(&values)?;
+    let mut rhs = vec![1.0; plan.num_dofs()];
+    solver.solve_in_place(&mut rhs, 1)
+}
+
+/// A chain of `n − 1` two-dof elements, diagonally dominant: SPD, or (`saddle`)
+/// quasi-definite with signs + on the first two thirds of the dofs and − on the last third.
+fn chain_system(n: usize, saddle: bool) -> (ScatterPlan, Factorization, Vec<f64>) {
     let cell_dofs: Vec<u32> = (0..n as u32 - 1).flat_map(|i| [i, i + 1]).collect();
     let plan = ScatterPlan::build(n, 2, &cell_dofs);
     let split = 2 * n / 3;
@@ -250,12 +260,51 @@ pub fn check_petsc_options(options: &str, saddle: bool) -> Result<(), LinalgErro
     } else {
         Factorization::Cholesky
     };
-    let points: Vec<[f64; 1]> = (0..n - 1).map(|i| [i as f64]).collect();
-    let backend = Backend::Petsc {
-        options: options.to_string(),
-    };
-    let mut solver = LinearSolver::new(&plan, kind, Ordering::Amd, &points, &backend)?;
-    solver.factor(&values)?;
-    let mut rhs = vec![1.0; n];
-    solver.solve_in_place(&mut rhs, 1)
+    (plan, kind, values)
+}
+
+#[cfg(all(test, feature = "petsc"))]
+mod tests {
+    use super::*;
+
+    /// Solves the chain system twice for two right-hand-side columns with CG; returns the
+    /// Krylov iterations of each solve and the two solutions.
+    fn solve_twice(options: &str) -> ([usize; 2], [Vec<f64>; 2]) {
+        let (plan, kind, values) = chain_system(40, false);
+        let backend = Backend::Petsc {
+            options: options.into(),
+        };
+        let mut solver = LinearSolver::new::<1>(&plan, kind, Ordering::Amd, &[], &backend)
+            .expect("PETSc system");
+        solver.factor(&values).expect("set-up");
+        let n = plan.num_dofs();
+        let rhs: Vec<f64> = (0..2 * n).map(|i| 1.0 + (i % 7) as f64).collect();
+        let mut its = [0; 2];
+        let mut out: [Vec<f64>; 2] = Default::default();
+        for pass in 0..2 {
+            let mut x = rhs.clone();
+            solver.solve_in_place(&mut x, 2).expect("solve");
+            its[pass] = solver.krylov_iterations().unwrap();
+            out[pass] = x;
+        }
+        (its, out)
+    }
+
+    /// `-ksp_initial_guess_nonzero` starts every column from its own previous solution:
+    /// the same system solved again converges at once, to the same solution within the
+    /// tolerance; without it both solves start from zero and take the same iterations.
+    #[test]
+    fn initial_guess_nonzero_restarts_each_column_from_its_solution() {
+        let cg = "-ksp_type cg -pc_type jacobi -ksp_rtol 1e-10";
+        let (cold, _) = solve_twice(cg);
+        assert!(cold[0] > 2, "{cold:?}");
+        assert_eq!(cold[0], cold[1]);
+        let (warm, [first, second]) = solve_twice(&format!("{cg} -ksp_initial_guess_nonzero"));
+        assert_eq!(warm[0], cold[0], "the first solve starts from zero");
+        assert_eq!(warm[1], 0, "{warm:?}");
+        let scale = first.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in first.iter().zip(&second) {
+            assert!((a - b).abs() <= 1e-9 * scale, "{a} {b}");
+        }
+    }
 }

@@ -189,6 +189,11 @@ pub(crate) struct PetscSystem {
     configured: bool,
     /// Iterations of the last solve (summed over its right-hand sides).
     pub(crate) last_iterations: usize,
+    /// `-ksp_initial_guess_nonzero` was given: each solve starts from the previous solution
+    /// of its column.
+    warm_start: bool,
+    /// The previous solution, owned rows, column after column (empty before the first).
+    guess: Vec<f64>,
 }
 
 // SAFETY: the PETSc objects are only touched under the process-wide lock (also through
@@ -238,6 +243,8 @@ impl PetscSystem {
                 options_checked: false,
                 configured: false,
                 last_iterations: 0,
+                warm_start: false,
+                guess: Vec::new(),
             };
             let text = c_string(&inserted)?;
             check(
@@ -311,6 +318,14 @@ impl PetscSystem {
                 "KSPSetOptionsPrefix",
             )?;
             check(sys::KSPSetFromOptions(system.ksp), "KSPSetFromOptions")?;
+            // `-ksp_initial_guess_nonzero`: PETSc starts from what `x` holds, which `solve`
+            // makes the previous solution of the same right-hand-side column
+            let mut nonzero = sys::PetscBool::PETSC_FALSE;
+            check(
+                sys::KSPGetInitialGuessNonzero(system.ksp, &mut nonzero),
+                "KSPGetInitialGuessNonzero",
+            )?;
+            system.warm_start = nonzero == sys::PetscBool::PETSC_TRUE;
             if let SystemKind::SaddlePoint { velocity, pressure } = &system.kind {
                 let (velocity, pressure) = (velocity.clone(), pressure.clone());
                 let mut pc = std::ptr::null_mut();
@@ -388,8 +403,9 @@ impl PetscSystem {
         Ok(())
     }
 
-    /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column,
-    /// from a zero initial guess.
+    /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column.
+    /// From a zero initial guess; with `-ksp_initial_guess_nonzero` in the options, from the
+    /// previous solution of the same column (the first solve from zero).
     ///
     /// # Errors
     /// No matrix set, a PETSc error, or a KSP that did not converge (its reason and
@@ -401,16 +417,26 @@ impl PetscSystem {
         }
         let (first, last) = self.rows;
         let n = rhs.len() / ncols.max(1);
+        let owned = last - first;
         self.last_iterations = 0;
+        if self.warm_start && self.guess.len() != owned * ncols {
+            self.guess = vec![0.0; owned * ncols];
+        }
         for c in 0..ncols {
             let column = &mut rhs[c * n..(c + 1) * n];
             // SAFETY: the arrays PETSc returns hold the owned rows, `last - first` entries.
             unsafe {
                 let mut b = std::ptr::null_mut();
                 check(sys::VecGetArray(self.b, &mut b), "VecGetArray")?;
-                std::slice::from_raw_parts_mut(b, last - first)
-                    .copy_from_slice(&column[first..last]);
+                std::slice::from_raw_parts_mut(b, owned).copy_from_slice(&column[first..last]);
                 check(sys::VecRestoreArray(self.b, &mut b), "VecRestoreArray")?;
+                if self.warm_start {
+                    let mut x = std::ptr::null_mut();
+                    check(sys::VecGetArray(self.x, &mut x), "VecGetArray")?;
+                    std::slice::from_raw_parts_mut(x, owned)
+                        .copy_from_slice(&self.guess[c * owned..(c + 1) * owned]);
+                    check(sys::VecRestoreArray(self.x, &mut x), "VecRestoreArray")?;
+                }
                 check(sys::KSPSolve(self.ksp, self.b, self.x), "KSPSolve")?;
                 let mut reason = sys::KSPConvergedReason(0);
                 check(
@@ -437,7 +463,11 @@ impl PetscSystem {
                 }
                 let mut x: *const f64 = std::ptr::null();
                 check(sys::VecGetArrayRead(self.x, &mut x), "VecGetArrayRead")?;
-                column[first..last].copy_from_slice(std::slice::from_raw_parts(x, last - first));
+                let solution = std::slice::from_raw_parts(x, owned);
+                column[first..last].copy_from_slice(solution);
+                if self.warm_start {
+                    self.guess[c * owned..(c + 1) * owned].copy_from_slice(solution);
+                }
                 check(
                     sys::VecRestoreArrayRead(self.x, &mut x),
                     "VecRestoreArrayRead",
