@@ -10,7 +10,9 @@
 //! - per global system (two-phase: density and momentum projection and HDG Stokes; scalar
 //!   transport: one projection): the scatter plan (pattern indices, per-cell positions), the
 //!   assembled values, the per-cell condensed matrices and back-substitution records (plus a
-//!   measured per-cell residual of the k = 2, 3 projections), and the Cholesky / LDLᵀ factor;
+//!   measured per-cell residual of the k = 2, 3 projections), and the Cholesky / LDLᵀ factor
+//!   (with PETSc: the same factor for a MUMPS set, else PETSc's copy of the matrix, 12 bytes
+//!   per entry; the memory of an iterative set's preconditioner is not estimated);
 //! - the transient **output** arrays of a field snapshot.
 //!
 //! The factor fill `nnz(L)` was measured from the real symbolic factorisations (nested
@@ -27,7 +29,7 @@
 //! everything allocated at once is what the peak RSS shows. Measured against `peak_rss_bytes`
 //! of `pmflow bench` (3 steps) and of runs: see benches/README.md.
 
-use super::config::{Case3d, CaseConfig, FacetVelocity, Layout, Model};
+use super::config::{Case3d, CaseConfig, FacetVelocity, GlobalSystem, Layout, Model};
 use super::AppError;
 use crate::mesh::Diagonal;
 
@@ -162,6 +164,17 @@ impl System {
         let n = self.n.max(1.0);
         let scale = (k as f64 + 1.0) / 2.0;
         (n * (self.fill[0] + self.fill[1] * n.log2())).max(n) * scale
+    }
+
+    /// (pattern and per-cell bytes, factor bytes) with `backend`: the factor, or PETSc's
+    /// AIJ copy of the matrix (values and column indices) for an iterative set.
+    fn bytes_with(&self, m: &MeshCounts, k: usize, backend: &crate::linalg::Backend) -> (f64, f64) {
+        let (a, f) = self.bytes(m, k);
+        if backend.factorises() {
+            (a, f)
+        } else {
+            (a, PETSC_BYTES_PER_ENTRY * self.pattern_nnz(m))
+        }
     }
 
     /// (pattern and per-cell bytes, factor bytes).
@@ -299,17 +312,18 @@ pub fn estimate(config: &CaseConfig) -> MemoryEstimate {
     };
     let mut systems = 0.0;
     let mut factors = 0.0;
-    let mut add = |s: &System, copies: f64| {
-        let (a, f) = s.bytes(&m, k);
-        systems += copies * a;
-        factors += copies * f;
+    let mut add = |s: &System, system: GlobalSystem| {
+        let (a, f) = s.bytes_with(&m, k, &config.solver.backend_for(system));
+        systems += a;
+        factors += f;
     };
     if two_phase {
-        add(&projection, 2.0);
+        add(&projection, GlobalSystem::Density);
+        add(&projection, GlobalSystem::Momentum);
         let continuous = config.stokes.facet_velocity == FacetVelocity::Continuous;
-        add(&stokes_system(&m, k, continuous), 1.0);
+        add(&stokes_system(&m, k, continuous), GlobalSystem::Stokes);
     } else {
-        add(&projection, 1.0);
+        add(&projection, GlobalSystem::Density);
     }
 
     // a field snapshot: discontinuous points, triangles and vertex values, 1 MiB buffer
@@ -474,6 +488,13 @@ const FILL_3D: [f64; 2] = [6.4, 11.5];
 /// three systems' patterns and per-cell condensed matrices and records): the peak RSS of the
 /// same benches less the itemised particles, factors and baseline, 37, 35 and 32 kB.
 const BYTES_PER_TETRAHEDRON_3D: f64 = 36_000.0;
+/// Bytes per stored entry of a PETSc AIJ matrix (value and column index).
+const PETSC_BYTES_PER_ENTRY: f64 = 12.0;
+/// Entries per row of the 3D systems (k = 1), for PETSc's copy of a matrix: a projection's
+/// facet unknown couples to the 7 facets of its two tetrahedra (3 unknowns each); Stokes is
+/// a mix of facet-pressure rows (facets and vertices of two tetrahedra) and vertex-velocity
+/// rows (the tetrahedra around a vertex), about 45 on average.
+const ENTRIES_PER_ROW_3D: [f64; 2] = [21.0, 45.0];
 
 /// The estimate by part for a run of a 3D two-phase case (k = 1 fits; higher degrees scale
 /// the per-cell bytes by `dim P_k` squared and the fill by the facet unknowns).
@@ -497,15 +518,33 @@ pub fn estimate_3d(case: &Case3d) -> MemoryEstimate {
     let n_projection = 3.0 * facet_scale * facets;
     let n_stokes = 3.0 * facet_scale * facets + 3.0 * tets / 6.0;
     let fill = |c: f64, n: f64| c * n.powf(4.0 / 3.0) * facet_scale;
-    let factor_entries = 2.0 * fill(FILL_3D[0], n_projection) + fill(FILL_3D[1], n_stokes);
+    // values, row indices of the supernodes, solve workspace; or PETSc's copy of the matrix
+    let system_bytes = |system: GlobalSystem, c: f64, n: f64, per_row: f64| {
+        if case.solver.backend_for(system).factorises() {
+            8.0 * 1.25 * fill(c, n)
+        } else {
+            PETSC_BYTES_PER_ENTRY * per_row * facet_scale * n
+        }
+    };
+    let [per_projection_row, per_stokes_row] = ENTRIES_PER_ROW_3D;
+    let factors = system_bytes(
+        GlobalSystem::Density,
+        FILL_3D[0],
+        n_projection,
+        per_projection_row,
+    ) + system_bytes(
+        GlobalSystem::Momentum,
+        FILL_3D[0],
+        n_projection,
+        per_projection_row,
+    ) + system_bytes(GlobalSystem::Stokes, FILL_3D[1], n_stokes, per_stokes_row);
     MemoryEstimate {
         baseline: BASELINE_BYTES,
         particles: per_particle * particles,
         // the mesh and the fields are in the per-tetrahedron bytes of `systems`
         mesh: 0.0,
         systems: BYTES_PER_TETRAHEDRON_3D * cell_scale * tets,
-        // values, row indices of the supernodes, solve workspace
-        factors: 8.0 * 1.25 * factor_entries,
+        factors,
         output: tets * (4.0 * 24.0 + 16.0 + 4.0 * 8.0 * 5.0) + 1048576.0,
     }
 }
@@ -587,6 +626,41 @@ mod tests {
             let e = estimate_3d(&case).total();
             assert!((0.95..1.25).contains(&(e / measured)), "{n}: {e:.3e}");
         }
+    }
+
+    /// With PETSc the MUMPS sets count the factors as faer's do; an iterative set counts
+    /// PETSc's matrix copy instead. The measured run: 16 × 16 × 64 cubes with GAMG density,
+    /// MUMPS momentum and the field-split Stokes peaked at 8 595 MiB (docs/design.md); the
+    /// estimate leaves out the preconditioners, so it may lie below by their share.
+    #[test]
+    fn petsc_iterative_sets_count_no_factor() {
+        use crate::app::config::BackendName;
+        use crate::linalg::{PETSC_DIRECT_OPTIONS, PETSC_FIELDSPLIT_OPTIONS};
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("cases/rayleigh_taylor_3d.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let sets = vec!["mesh.cells=[16,16,64]".to_string()];
+        let faer = crate::app::config::load_case_3d(&path, &text, &sets)
+            .unwrap()
+            .unwrap();
+        let mut mumps = faer.clone();
+        mumps.solver.backend = BackendName::Petsc;
+        assert_eq!(estimate_3d(&mumps).total(), estimate_3d(&faer).total());
+        mumps.solver.petsc_options.momentum = Some(PETSC_DIRECT_OPTIONS.into());
+        assert_eq!(estimate_3d(&mumps).total(), estimate_3d(&faer).total());
+        let mut mixed = mumps.clone();
+        mixed.solver.petsc_options.density = Some("-ksp_type cg -pc_type gamg".into());
+        mixed.solver.petsc_options.stokes = Some(PETSC_FIELDSPLIT_OPTIONS.into());
+        let e = estimate_3d(&mixed).total();
+        println!("faer {:.3e} mixed {e:.3e}", estimate_3d(&faer).total());
+        let measured = 8595.0 * 1048576.0;
+        assert!((0.8..1.1).contains(&(e / measured)), "{e:.3e}");
+        // the 2D seed case: the same rule
+        let c = case("cases/rayleigh_taylor.toml", &[]);
+        let mut iterative = c.clone();
+        iterative.solver.backend = BackendName::Petsc;
+        assert_eq!(estimate_peak_bytes(&iterative), estimate_peak_bytes(&c));
+        iterative.solver.petsc_options.density = Some("-ksp_type cg -pc_type hypre".into());
+        assert!(estimate(&iterative).factors < estimate(&c).factors);
     }
 
     #[test]

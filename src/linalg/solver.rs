@@ -24,6 +24,23 @@ impl Backend {
     pub fn is_faer(&self) -> bool {
         matches!(self, Backend::Faer)
     }
+
+    /// Whether the solve stores a sparse factor of the whole system: always with faer; with
+    /// PETSc when an option `…pc_type` is `cholesky` or `lu` (MUMPS, the default set). A
+    /// Krylov set without one keeps the matrix and its preconditioner instead.
+    pub fn factorises(&self) -> bool {
+        match self {
+            Backend::Faer => true,
+            Backend::Petsc { options } => {
+                let tokens: Vec<&str> = options.split_whitespace().collect();
+                tokens.windows(2).any(|w| {
+                    w[0].starts_with('-')
+                        && w[0].ends_with("pc_type")
+                        && matches!(w[1], "cholesky" | "lu")
+                })
+            }
+        }
+    }
 }
 
 /// PETSc options: CG preconditioned by hypre BoomerAMG, relative tolerance 1e-12. Suits the

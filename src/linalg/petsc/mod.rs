@@ -180,7 +180,8 @@ pub(crate) struct PetscSystem {
     row_values: Vec<f64>,
     /// Index in the plan's values of the first owned row's first entry.
     value_offset: usize,
-    kind: SystemKind,
+    /// Symmetric positive definite (a projection), else a saddle point (Stokes).
+    spd: bool,
     /// Option names inserted for this system (with its prefix), cleared on drop.
     option_names: Vec<String>,
     /// The options were checked for use after the first solve.
@@ -238,7 +239,7 @@ impl PetscSystem {
                 col_idx: Vec::new(),
                 row_values: Vec::new(),
                 value_offset: 0,
-                kind,
+                spd: kind == SystemKind::Spd,
                 option_names,
                 options_checked: false,
                 configured: false,
@@ -304,7 +305,7 @@ impl PetscSystem {
                 sys::MatSetOption(system.mat, sys::MatOption::MAT_SYMMETRY_ETERNAL, yes),
                 "MatSetOption",
             )?;
-            if system.kind == SystemKind::Spd {
+            if system.spd {
                 check(sys::MatSetOption(system.mat, spd, yes), "MatSetOption")?;
             }
             check(
@@ -326,8 +327,8 @@ impl PetscSystem {
                 "KSPGetInitialGuessNonzero",
             )?;
             system.warm_start = nonzero == sys::PetscBool::PETSC_TRUE;
-            if let SystemKind::SaddlePoint { velocity, pressure } = &system.kind {
-                let (velocity, pressure) = (velocity.clone(), pressure.clone());
+            // the field dofs live on in PETSc's index sets only
+            if let SystemKind::SaddlePoint { velocity, pressure } = kind {
                 let mut pc = std::ptr::null_mut();
                 check(sys::KSPGetPC(system.ksp, &mut pc), "KSPGetPC")?;
                 for (name, dofs) in [(c"u", velocity), (c"p", pressure)] {
