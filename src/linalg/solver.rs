@@ -202,7 +202,28 @@ impl LinearSolver {
                 Ok(())
             }
             #[cfg(feature = "petsc")]
-            Engine::Petsc(p) => p.solve(rhs, ncols),
+            Engine::Petsc(p) => p.solve(rhs, ncols, false),
+        }
+    }
+
+    /// [`LinearSolver::solve_in_place`] for a correction `A d = r` of a residual `r` (an
+    /// iterative-refinement step): a Krylov solve starts from zero, never from the previous
+    /// solution, and does not replace it as the next solve's initial guess.
+    ///
+    /// # Errors
+    /// A Krylov solve that did not converge (PETSc).
+    pub fn solve_correction_in_place(
+        &mut self,
+        rhs: &mut [f64],
+        ncols: usize,
+    ) -> Result<(), LinalgError> {
+        match &mut self.engine {
+            Engine::Faer(s) => {
+                s.solve_in_place(rhs, ncols);
+                Ok(())
+            }
+            #[cfg(feature = "petsc")]
+            Engine::Petsc(p) => p.solve(rhs, ncols, true),
         }
     }
 
@@ -226,7 +247,7 @@ impl LinearSolver {
                 let start = std::time::Instant::now();
                 p.set_matrix(values)?;
                 let factor_seconds = start.elapsed().as_secs_f64();
-                p.solve(rhs, ncols)?;
+                p.solve(rhs, ncols, false)?;
                 Ok(SolveInfo {
                     refactored: true,
                     iterations: p.last_iterations,
@@ -284,9 +305,10 @@ fn chain_system(n: usize, saddle: bool) -> (ScatterPlan, Factorization, Vec<f64>
 mod tests {
     use super::*;
 
-    /// Solves the chain system twice for two right-hand-side columns with CG; returns the
-    /// Krylov iterations of each solve and the two solutions.
-    fn solve_twice(options: &str) -> ([usize; 2], [Vec<f64>; 2]) {
+    /// Solves the chain system for two right-hand-side columns with CG: twice, then as a
+    /// correction, then once more; returns the Krylov iterations of each solve and the
+    /// first two solutions.
+    fn solve_twice(options: &str) -> ([usize; 4], [Vec<f64>; 2]) {
         let (plan, kind, values) = chain_system(40, false);
         let backend = Backend::Petsc {
             options: options.into(),
@@ -296,29 +318,38 @@ mod tests {
         solver.factor(&values).expect("set-up");
         let n = plan.num_dofs();
         let rhs: Vec<f64> = (0..2 * n).map(|i| 1.0 + (i % 7) as f64).collect();
-        let mut its = [0; 2];
+        let mut its = [0; 4];
         let mut out: [Vec<f64>; 2] = Default::default();
-        for pass in 0..2 {
+        for pass in 0..4 {
             let mut x = rhs.clone();
-            solver.solve_in_place(&mut x, 2).expect("solve");
+            if pass == 2 {
+                solver.solve_correction_in_place(&mut x, 2).expect("solve");
+            } else {
+                solver.solve_in_place(&mut x, 2).expect("solve");
+            }
             its[pass] = solver.krylov_iterations().unwrap();
-            out[pass] = x;
+            if pass < 2 {
+                out[pass] = x;
+            }
         }
         (its, out)
     }
 
     /// `-ksp_initial_guess_nonzero` starts every column from its own previous solution:
     /// the same system solved again converges at once, to the same solution within the
-    /// tolerance; without it both solves start from zero and take the same iterations.
+    /// tolerance; a correction starts from zero and leaves that guess alone. Without the
+    /// option every solve starts from zero and takes the same iterations.
     #[test]
     fn initial_guess_nonzero_restarts_each_column_from_its_solution() {
         let cg = "-ksp_type cg -pc_type jacobi -ksp_rtol 1e-10";
         let (cold, _) = solve_twice(cg);
         assert!(cold[0] > 2, "{cold:?}");
-        assert_eq!(cold[0], cold[1]);
+        assert!(cold.iter().all(|&i| i == cold[0]), "{cold:?}");
         let (warm, [first, second]) = solve_twice(&format!("{cg} -ksp_initial_guess_nonzero"));
         assert_eq!(warm[0], cold[0], "the first solve starts from zero");
         assert_eq!(warm[1], 0, "{warm:?}");
+        assert_eq!(warm[2], cold[0], "a correction starts from zero");
+        assert_eq!(warm[3], 0, "the correction did not replace the guess: {warm:?}");
         let scale = first.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (a, b) in first.iter().zip(&second) {
             assert!((a - b).abs() <= 1e-9 * scale, "{a} {b}");

@@ -314,7 +314,7 @@ impl<const D: usize, C: StokesCell<D>> StokesSolver<D, C> {
         {
             // r holds b − A x
             self.linear
-                .solve_in_place(r, 1)
+                .solve_correction_in_place(r, 1)
                 .map_err(StokesError::Factorization)?;
             x.iter_mut().zip(r.iter()).for_each(|(a, d)| *a += d);
             relative_residual = relative(residual(&x, r, ax));

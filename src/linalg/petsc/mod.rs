@@ -406,12 +406,19 @@ impl PetscSystem {
 
     /// Solves `A X = B` in place for `ncols` right-hand sides stored column after column.
     /// From a zero initial guess; with `-ksp_initial_guess_nonzero` in the options, from the
-    /// previous solution of the same column (the first solve from zero).
+    /// previous solution of the same column (the first solve from zero) unless `correction`:
+    /// a correction's right-hand side is a residual, whose solution is unrelated to the
+    /// last one, so it starts from zero and is not remembered.
     ///
     /// # Errors
     /// No matrix set, a PETSc error, or a KSP that did not converge (its reason and
     /// iterations).
-    pub(crate) fn solve(&mut self, rhs: &mut [f64], ncols: usize) -> Result<(), LinalgError> {
+    pub(crate) fn solve(
+        &mut self,
+        rhs: &mut [f64],
+        ncols: usize,
+        correction: bool,
+    ) -> Result<(), LinalgError> {
         let _guard = lock()?;
         if !self.configured {
             return Err(LinalgError::Petsc("solve before a matrix was set".into()));
@@ -420,7 +427,8 @@ impl PetscSystem {
         let n = rhs.len() / ncols.max(1);
         let owned = last - first;
         self.last_iterations = 0;
-        if self.warm_start && self.guess.len() != owned * ncols {
+        let warm = self.warm_start && !correction;
+        if warm && self.guess.len() != owned * ncols {
             self.guess = vec![0.0; owned * ncols];
         }
         for c in 0..ncols {
@@ -434,8 +442,12 @@ impl PetscSystem {
                 if self.warm_start {
                     let mut x = std::ptr::null_mut();
                     check(sys::VecGetArray(self.x, &mut x), "VecGetArray")?;
-                    std::slice::from_raw_parts_mut(x, owned)
-                        .copy_from_slice(&self.guess[c * owned..(c + 1) * owned]);
+                    let start = std::slice::from_raw_parts_mut(x, owned);
+                    if warm {
+                        start.copy_from_slice(&self.guess[c * owned..(c + 1) * owned]);
+                    } else {
+                        start.fill(0.0);
+                    }
                     check(sys::VecRestoreArray(self.x, &mut x), "VecRestoreArray")?;
                 }
                 check(sys::KSPSolve(self.ksp, self.b, self.x), "KSPSolve")?;
@@ -466,7 +478,7 @@ impl PetscSystem {
                 check(sys::VecGetArrayRead(self.x, &mut x), "VecGetArrayRead")?;
                 let solution = std::slice::from_raw_parts(x, owned);
                 column[first..last].copy_from_slice(solution);
-                if self.warm_start {
+                if warm {
                     self.guess[c * owned..(c + 1) * owned].copy_from_slice(solution);
                 }
                 check(
