@@ -313,7 +313,7 @@ pub fn estimate(config: &CaseConfig) -> MemoryEstimate {
     let mut systems = 0.0;
     let mut factors = 0.0;
     let mut add = |s: &System, system: GlobalSystem| {
-        let (a, f) = s.bytes_with(&m, k, &config.solver.backend_for(system));
+        let (a, f) = s.bytes_with(&m, k, &config.solver.backend_for(system, 2));
         systems += a;
         factors += f;
     };
@@ -520,7 +520,7 @@ pub fn estimate_3d(case: &Case3d) -> MemoryEstimate {
     let fill = |c: f64, n: f64| c * n.powf(4.0 / 3.0) * facet_scale;
     // values, row indices of the supernodes, solve workspace; or PETSc's copy of the matrix
     let system_bytes = |system: GlobalSystem, c: f64, n: f64, per_row: f64| {
-        if case.solver.backend_for(system).factorises() {
+        if case.solver.backend_for(system, 3).factorises() {
             8.0 * 1.25 * fill(c, n)
         } else {
             PETSC_BYTES_PER_ENTRY * per_row * facet_scale * n

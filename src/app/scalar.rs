@@ -103,7 +103,7 @@ pub fn build_scalar(config: &CaseConfig) -> Result<ScalarTransport, AppError> {
         beta: config.projection.beta,
         zeta: config.projection.zeta,
         ordering: config.solver.ordering_for(&config.mesh),
-        backend: config.solver.backend_for(GlobalSystem::Density),
+        backend: config.solver.backend_for(GlobalSystem::Density, 2),
     };
     Ok(ScalarTransport::new(
         mesh,
@@ -558,7 +558,7 @@ pub fn build_scalar_3d(config: &Case3d) -> Result<ScalarTransport<3, Tetrahedron
             .solver
             .ordering
             .unwrap_or(crate::linalg::Ordering::NestedDissection),
-        backend: config.solver.backend_for(GlobalSystem::Density),
+        backend: config.solver.backend_for(GlobalSystem::Density, 3),
     };
     let mut projection = PdeProjection::new_tetrahedron(&mesh, k, params)
         .map_err(|source| AppError::from(crate::flow::FlowError::Projection { step: 0, source }))?;

@@ -265,7 +265,7 @@ fn build<const D: usize, C: FlowCell<D>>(
     sp.free_slip_penalty = s.stokes.free_slip_penalty;
     sp.reuse = s.solver.stokes_reuse_policy();
     sp.ordering = s.ordering;
-    sp.backend = s.solver.backend_for(GlobalSystem::Stokes);
+    sp.backend = s.solver.backend_for(GlobalSystem::Stokes, D);
     let stokes = StokesSolver::new(&*mesh, sp, &s.bcs)
         .map_err(|e| AppError::Setup(format!("Stokes: {e}")))?;
     let facet_space = stokes.spaces().facet_velocity.clone();
@@ -292,13 +292,13 @@ fn build<const D: usize, C: FlowCell<D>>(
             beta: s.beta,
             zeta: tp.zeta_density,
             ordering: s.ordering,
-            backend: s.solver.backend_for(GlobalSystem::Density),
+            backend: s.solver.backend_for(GlobalSystem::Density, D),
         },
         momentum_projection: PdeProjectionParams {
             beta: s.beta,
             zeta: 0.0,
             ordering: s.ordering,
-            backend: s.solver.backend_for(GlobalSystem::Momentum),
+            backend: s.solver.backend_for(GlobalSystem::Momentum, D),
         },
         flux: tp.projection_flux,
         stokes_density: tp.stokes_density,

@@ -13,8 +13,8 @@ pub mod sparse;
 pub use dense::{cholesky_in_place, cholesky_solve_in_place, SaddleFactor};
 pub use ordering::{dissect, metis_dissect, nested_dissection, Dissection, Ordering};
 pub use solver::{
-    check_petsc_options, Backend, LinearSolver, PETSC_AMG_OPTIONS, PETSC_AVAILABLE,
-    PETSC_DIRECT_OPTIONS, PETSC_FIELDSPLIT_OPTIONS,
+    check_petsc_options, petsc_direct_options, Backend, LinearSolver, PETSC_AMG_OPTIONS,
+    PETSC_AVAILABLE, PETSC_DIRECT_OPTIONS, PETSC_FIELDSPLIT_OPTIONS,
 };
 pub use sparse::{
     exact_factor_nnz, Constraints, Factorization, GatherPlan, ReusePolicy, ScatterPlan, SolveInfo,

@@ -48,11 +48,24 @@ impl Backend {
 /// iterations on the 2D Rayleigh–Taylor cases, 235 on the 3D one;
 /// docs/design.md#linear-solver-back-ends).
 pub const PETSC_AMG_OPTIONS: &str = "-ksp_type cg -ksp_rtol 1e-12 -pc_type hypre";
-/// PETSc options: MUMPS `LLᵀ` (SPD) or `LDLᵀ` (symmetric indefinite), one direct solve. The
-/// default of every system (measured fastest of the PETSc sets on pmflow's 2D and 3D cases;
+/// PETSc options: MUMPS `LLᵀ` (SPD) or `LDLᵀ` (symmetric indefinite), one direct solve, in
+/// MUMPS's own choice of ordering. The base of every system's default,
+/// [`petsc_direct_options`] (measured fastest of the PETSc sets on pmflow's 2D and 3D cases;
 /// on the momentum projection, `ζ = 0`, BoomerAMG needs ~700 CG iterations).
 pub const PETSC_DIRECT_OPTIONS: &str =
     "-ksp_type preonly -pc_type cholesky -pc_factor_mat_solver_type mumps";
+
+/// The default PETSc options of every system of a `dimension`-D case: [`PETSC_DIRECT_OPTIONS`],
+/// in 2D with MUMPS's approximate-minimum-fill ordering (`-mat_mumps_icntl_7 2`: the seed case
+/// 1.24–1.37 s per step against 1.75–1.95 with MUMPS's choice), in 3D with MUMPS's choice
+/// (which METIS, SCOTCH and PORD only match; AMF is 2.4× slower there).
+pub fn petsc_direct_options(dimension: usize) -> String {
+    if dimension == 2 {
+        format!("{PETSC_DIRECT_OPTIONS} -mat_mumps_icntl_7 2")
+    } else {
+        PETSC_DIRECT_OPTIONS.to_string()
+    }
+}
 /// PETSc options for the Stokes system without a factorisation: FGMRES preconditioned by an
 /// upper-triangular Schur field split, GAMG on the facet-velocity block and on the
 /// facet-pressure block `A_pp` itself as the Schur-complement approximation (`a11`; 27
@@ -349,7 +362,10 @@ mod tests {
         assert_eq!(warm[0], cold[0], "the first solve starts from zero");
         assert_eq!(warm[1], 0, "{warm:?}");
         assert_eq!(warm[2], cold[0], "a correction starts from zero");
-        assert_eq!(warm[3], 0, "the correction did not replace the guess: {warm:?}");
+        assert_eq!(
+            warm[3], 0,
+            "the correction did not replace the guess: {warm:?}"
+        );
         let scale = first.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for (a, b) in first.iter().zip(&second) {
             assert!((a - b).abs() <= 1e-9 * scale, "{a} {b}");

@@ -754,14 +754,14 @@ impl BackendName {
 #[serde(deny_unknown_fields)]
 pub struct PetscOptionsConfig {
     /// The density projection (also the projection of a scalar-transport case); default
-    /// [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS; [`crate::linalg::PETSC_AMG_OPTIONS`]
+    /// [`crate::linalg::petsc_direct_options`] (MUMPS; [`crate::linalg::PETSC_AMG_OPTIONS`]
     /// is the multigrid set).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub density: Option<String>,
-    /// The momentum projection; default [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS).
+    /// The momentum projection; default [`crate::linalg::petsc_direct_options`] (MUMPS).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub momentum: Option<String>,
-    /// The condensed Stokes system; default [`crate::linalg::PETSC_DIRECT_OPTIONS`] (MUMPS
+    /// The condensed Stokes system; default [`crate::linalg::petsc_direct_options`] (MUMPS
     /// `LDLᵀ`; [`crate::linalg::PETSC_FIELDSPLIT_OPTIONS`] avoids the factorisation).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stokes: Option<String>,
@@ -797,10 +797,10 @@ impl GlobalSystem {
 }
 
 impl SolverConfig {
-    /// The back-end of `system`: faer, or PETSc with the system's options string (or the set
-    /// measured best for its kind).
-    pub fn backend_for(&self, system: GlobalSystem) -> crate::linalg::Backend {
-        use crate::linalg::{Backend, PETSC_DIRECT_OPTIONS};
+    /// The back-end of `system` in a `dimension`-D case: faer, or PETSc with the system's
+    /// options string (or the set measured best, [`crate::linalg::petsc_direct_options`]).
+    pub fn backend_for(&self, system: GlobalSystem, dimension: usize) -> crate::linalg::Backend {
+        use crate::linalg::{petsc_direct_options, Backend};
         match self.backend {
             BackendName::Faer => Backend::Faer,
             BackendName::Petsc => {
@@ -813,7 +813,7 @@ impl SolverConfig {
                 Backend::Petsc {
                     options: given
                         .clone()
-                        .unwrap_or_else(|| PETSC_DIRECT_OPTIONS.to_string()),
+                        .unwrap_or_else(|| petsc_direct_options(dimension)),
                 }
             }
         }

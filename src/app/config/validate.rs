@@ -736,7 +736,8 @@ impl SolverConfig {
             GlobalSystem::Momentum,
             GlobalSystem::Stokes,
         ] {
-            if let crate::linalg::Backend::Petsc { options } = self.backend_for(system) {
+            // (the 3D default is the 2D one less its ordering option)
+            if let crate::linalg::Backend::Petsc { options } = self.backend_for(system, 2) {
                 let saddle = system == GlobalSystem::Stokes;
                 if let Err(e) = crate::linalg::check_petsc_options(&options, saddle) {
                     return fail(system.key(), format!("{options:?}: {e}"));

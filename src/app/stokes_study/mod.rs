@@ -73,7 +73,7 @@ pub fn run(
         )));
     }
     let discretisation = &config.discretisation;
-    let backend = config.solver.backend().map_err(StudyError::Config)?;
+    let backend = config.solver.backend(2).map_err(StudyError::Config)?;
     run_levels(
         &sizes,
         &ks,
@@ -119,7 +119,7 @@ pub fn run_cube(
         )));
     }
     let discretisation = &config.discretisation;
-    let backend = config.solver.backend().map_err(StudyError::Config)?;
+    let backend = config.solver.backend(3).map_err(StudyError::Config)?;
     run_levels(
         &sizes,
         &ks,

@@ -47,7 +47,7 @@ impl StudySolverConfig {
     ///
     /// # Errors
     /// The key and the problem, as one line.
-    pub fn backend(&self) -> Result<crate::linalg::Backend, String> {
+    pub fn backend(&self, dimension: usize) -> Result<crate::linalg::Backend, String> {
         let o = &self.petsc_options;
         if o.density.is_some() || o.momentum.is_some() {
             return Err(
@@ -62,7 +62,7 @@ impl StudySolverConfig {
             ..Default::default()
         };
         solver.validate().map_err(|e| e.to_string())?;
-        Ok(solver.backend_for(crate::app::config::GlobalSystem::Stokes))
+        Ok(solver.backend_for(crate::app::config::GlobalSystem::Stokes, dimension))
     }
 }
 
