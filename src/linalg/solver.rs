@@ -209,14 +209,7 @@ impl LinearSolver {
     /// # Panics
     /// faer: if [`LinearSolver::factor`] has not succeeded.
     pub fn solve_in_place(&mut self, rhs: &mut [f64], ncols: usize) -> Result<(), LinalgError> {
-        match &mut self.engine {
-            Engine::Faer(s) => {
-                s.solve_in_place(rhs, ncols);
-                Ok(())
-            }
-            #[cfg(feature = "petsc")]
-            Engine::Petsc(p) => p.solve(rhs, ncols, false),
-        }
+        self.solve_columns(rhs, ncols, false)
     }
 
     /// [`LinearSolver::solve_in_place`] for a correction `A d = r` of a residual `r` (an
@@ -230,13 +223,23 @@ impl LinearSolver {
         rhs: &mut [f64],
         ncols: usize,
     ) -> Result<(), LinalgError> {
+        self.solve_columns(rhs, ncols, true)
+    }
+
+    #[cfg_attr(not(feature = "petsc"), allow(unused_variables))]
+    fn solve_columns(
+        &mut self,
+        rhs: &mut [f64],
+        ncols: usize,
+        correction: bool,
+    ) -> Result<(), LinalgError> {
         match &mut self.engine {
             Engine::Faer(s) => {
                 s.solve_in_place(rhs, ncols);
                 Ok(())
             }
             #[cfg(feature = "petsc")]
-            Engine::Petsc(p) => p.solve(rhs, ncols, true),
+            Engine::Petsc(p) => p.solve(rhs, ncols, correction),
         }
     }
 
