@@ -709,15 +709,19 @@ fn solver_backend_keys_exit_2_naming_the_key() {
     assert_input_error(code, &err, &["solver.petsc_options", "petsc"]);
     let (code, err) = with(&["solver.backend=\"mumps\""]);
     assert_input_error(code, &err, &["backend", "mumps"]);
-    // the scalar pulse has no momentum or Stokes system: their options are refused
+    // the scalar pulses (2D and 3D) have no momentum or Stokes system: their options are
+    // refused
     for key in ["momentum", "stokes"] {
         let set = format!("solver.petsc_options.{key}=\"-ksp_type cg\"");
-        let (code, err) = with(&["solver.backend=\"petsc\"", &set]);
-        assert_input_error(
-            code,
-            &err,
-            &[&format!("solver.petsc_options.{key}"), "scalar"],
-        );
+        let sets = ["--set", "solver.backend=\"petsc\"", "--set", &set];
+        for (file, text) in [("pulse.toml", PULSE), ("pulse_3d.toml", PULSE_3D)] {
+            let (code, err) = check_text(&dir, file, text, &sets);
+            assert_input_error(
+                code,
+                &err,
+                &[&format!("solver.petsc_options.{key}"), "scalar"],
+            );
+        }
     }
     if cfg!(feature = "petsc") {
         let (code, err) = with(&[

@@ -324,7 +324,7 @@ mod tests {
     /// Solves the chain system for two right-hand-side columns with CG: twice, then as a
     /// correction, then once more; returns the Krylov iterations of each solve and the
     /// first two solutions.
-    fn solve_twice(options: &str) -> ([usize; 4], [Vec<f64>; 2]) {
+    fn solve_sequence(options: &str) -> ([usize; 4], [Vec<f64>; 2]) {
         let (plan, kind, values) = chain_system(40, false);
         let backend = Backend::Petsc {
             options: options.into(),
@@ -358,10 +358,10 @@ mod tests {
     #[test]
     fn initial_guess_nonzero_restarts_each_column_from_its_solution() {
         let cg = "-ksp_type cg -pc_type jacobi -ksp_rtol 1e-10";
-        let (cold, _) = solve_twice(cg);
+        let (cold, _) = solve_sequence(cg);
         assert!(cold[0] > 2, "{cold:?}");
         assert!(cold.iter().all(|&i| i == cold[0]), "{cold:?}");
-        let (warm, [first, second]) = solve_twice(&format!("{cg} -ksp_initial_guess_nonzero"));
+        let (warm, [first, second]) = solve_sequence(&format!("{cg} -ksp_initial_guess_nonzero"));
         assert_eq!(warm[0], cold[0], "the first solve starts from zero");
         assert_eq!(warm[1], 0, "{warm:?}");
         assert_eq!(warm[2], cold[0], "a correction starts from zero");

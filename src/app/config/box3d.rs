@@ -520,6 +520,7 @@ impl Case3d {
 
     fn validate_transport(&self) -> Check {
         let t = self.transport_table()?;
+        self.solver.validate_scalar_systems()?;
         if !t.velocity.iter().all(|v| v.is_finite()) {
             return fail(
                 "transport.velocity",

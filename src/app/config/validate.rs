@@ -691,6 +691,25 @@ impl SolverConfig {
         self.validate_backend()
     }
 
+    /// A scalar-transport case has one global system, the projection's: it refuses the
+    /// options of the momentum and Stokes systems (they would be ignored).
+    pub(crate) fn validate_scalar_systems(&self) -> Check {
+        let o = &self.petsc_options;
+        for (given, key) in [
+            (o.momentum.is_some(), "solver.petsc_options.momentum"),
+            (o.stokes.is_some(), "solver.petsc_options.stokes"),
+        ] {
+            if given {
+                return fail(
+                    key,
+                    "is an option of model = \"two_phase\"; a scalar-transport case has one \
+                     system, set by solver.petsc_options.density",
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// `backend = "petsc"` needs a build with PETSc, takes no faer reuse, and every options
     /// string must be accepted (and read) by PETSc on a small system of its kind; options
     /// strings without `backend = "petsc"` are refused (they would be ignored).
@@ -793,20 +812,7 @@ fn validate_case(c: &CaseConfig) -> Check {
     match c.model_tables()? {
         ModelTables::ScalarTransport(t) => {
             t.validate()?;
-            // a scalar-transport case has one global system, the projection's
-            let o = &c.solver.petsc_options;
-            for (given, key) in [
-                (o.momentum.is_some(), "solver.petsc_options.momentum"),
-                (o.stokes.is_some(), "solver.petsc_options.stokes"),
-            ] {
-                if given {
-                    return fail(
-                        key,
-                        "is an option of model = \"two_phase\"; a scalar-transport case \
-                         has one system, set by solver.petsc_options.density",
-                    );
-                }
-            }
+            c.solver.validate_scalar_systems()?;
         }
         ModelTables::TwoPhase(tables) => validate_two_phase(c, tables)?,
     }
