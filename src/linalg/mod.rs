@@ -4,6 +4,7 @@
 
 pub mod dense;
 mod factor;
+mod low_rank;
 pub mod ordering;
 #[cfg(feature = "petsc")]
 mod petsc;

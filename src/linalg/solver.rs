@@ -17,6 +17,15 @@ pub enum Backend {
         /// PETSc options, e.g. `-ksp_type cg -pc_type hypre -ksp_rtol 1e-12`.
         options: String,
     },
+    /// pmflow's conjugate gradients with the cell-wise low-rank (Sherman–Morrison–Woodbury)
+    /// preconditioner, for the projections' facet systems only: the solver needs the cell
+    /// matrices ([`LinearSolver::factor_cells`]).
+    LowRankCg {
+        /// Relative residual at which CG stops.
+        rel_tol: f64,
+        /// Iterations before the solve fails.
+        max_iterations: usize,
+    },
 }
 
 impl Backend {
@@ -31,6 +40,7 @@ impl Backend {
     pub fn factorises(&self) -> bool {
         match self {
             Backend::Faer => true,
+            Backend::LowRankCg { .. } => false,
             Backend::Petsc { options } => {
                 let tokens: Vec<&str> = options.split_whitespace().collect();
                 tokens.windows(2).any(|w| {
@@ -96,6 +106,7 @@ pub struct LinearSolver {
 
 enum Engine {
     Faer(SymmetricSolver),
+    LowRank(Box<super::low_rank::LowRankCg>),
     #[cfg(feature = "petsc")]
     Petsc(Box<super::petsc::PetscSystem>),
 }
@@ -140,6 +151,16 @@ impl LinearSolver {
             }
             #[cfg(not(feature = "petsc"))]
             Backend::Petsc { .. } => Err(petsc_missing()),
+            Backend::LowRankCg {
+                rel_tol,
+                max_iterations,
+            } => Ok(LinearSolver {
+                engine: Engine::LowRank(Box::new(super::low_rank::LowRankCg::new(
+                    plan,
+                    *rel_tol,
+                    *max_iterations,
+                )?)),
+            }),
         }
     }
 
@@ -147,6 +168,7 @@ impl LinearSolver {
     pub fn split_sizes(&self) -> Option<[usize; 3]> {
         match &self.engine {
             Engine::Faer(s) => s.split_sizes(),
+            Engine::LowRank(_) => None,
             #[cfg(feature = "petsc")]
             Engine::Petsc(_) => None,
         }
@@ -156,6 +178,7 @@ impl LinearSolver {
     pub fn factor_nnz(&self) -> usize {
         match &self.engine {
             Engine::Faer(s) => s.factor_nnz(),
+            Engine::LowRank(_) => 0,
             #[cfg(feature = "petsc")]
             Engine::Petsc(_) => 0,
         }
@@ -165,6 +188,7 @@ impl LinearSolver {
     pub fn krylov_iterations(&self) -> Option<usize> {
         match &self.engine {
             Engine::Faer(_) => None,
+            Engine::LowRank(p) => Some(p.last_iterations),
             #[cfg(feature = "petsc")]
             Engine::Petsc(p) => Some(p.last_iterations),
         }
@@ -174,6 +198,7 @@ impl LinearSolver {
     pub fn description(&self) -> String {
         match &self.engine {
             Engine::Faer(_) => "faer".into(),
+            Engine::LowRank(_) => "cg + low-rank cells".into(),
             #[cfg(feature = "petsc")]
             Engine::Petsc(p) => p.description(),
         }
@@ -187,8 +212,24 @@ impl LinearSolver {
     pub fn factor(&mut self, values: &[f64]) -> Result<(), LinalgError> {
         match &mut self.engine {
             Engine::Faer(s) => s.factor(values),
+            Engine::LowRank(_) => Err(LinalgError::Factorization(
+                "the low-rank CG needs the cell matrices (an unconstrained projection)".into(),
+            )),
             #[cfg(feature = "petsc")]
             Engine::Petsc(p) => p.set_matrix(values),
+        }
+    }
+
+    /// [`LinearSolver::factor`] of a matrix assembled (without constraints) from the cell
+    /// matrices `cells` (`num_cells × local_dim²`, row-major), which the low-rank CG builds
+    /// its preconditioner from; the other back-ends use `values` only.
+    ///
+    /// # Errors
+    /// A failed factorisation or preconditioner set-up.
+    pub fn factor_cells(&mut self, values: &[f64], cells: &[f64]) -> Result<(), LinalgError> {
+        match &mut self.engine {
+            Engine::LowRank(p) => p.factor(values, cells),
+            _ => self.factor(values),
         }
     }
 
@@ -196,6 +237,7 @@ impl LinearSolver {
     pub fn invalidate(&mut self) {
         match &mut self.engine {
             Engine::Faer(s) => s.invalidate(),
+            Engine::LowRank(_) => {}
             #[cfg(feature = "petsc")]
             Engine::Petsc(_) => {}
         }
@@ -238,6 +280,7 @@ impl LinearSolver {
                 s.solve_in_place(rhs, ncols);
                 Ok(())
             }
+            Engine::LowRank(p) => p.solve(rhs, ncols),
             #[cfg(feature = "petsc")]
             Engine::Petsc(p) => p.solve(rhs, ncols, correction),
         }
@@ -258,6 +301,11 @@ impl LinearSolver {
     ) -> Result<SolveInfo, LinalgError> {
         match &mut self.engine {
             Engine::Faer(s) => s.solve_reusing(plan, values, rhs, ncols, policy),
+            Engine::LowRank(_) => Err(LinalgError::Factorization(
+                "the low-rank CG reuses no factorisation (case files refuse the reuse keys \
+                 with it)"
+                    .into(),
+            )),
             #[cfg(feature = "petsc")]
             Engine::Petsc(p) => {
                 let start = std::time::Instant::now();

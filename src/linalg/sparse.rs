@@ -121,6 +121,14 @@ impl ScatterPlan {
     pub fn cell_dofs(&self, c: usize) -> &[u32] {
         &self.cell_dofs[c * self.local_dim..(c + 1) * self.local_dim]
     }
+    /// All cells' global dofs, `num_cells × local_dim`, row-major.
+    pub fn all_cell_dofs(&self) -> &[u32] {
+        &self.cell_dofs
+    }
+    /// Position in the values of every diagonal entry `(d, d)`.
+    pub fn diagonal_positions(&self) -> &[usize] {
+        &self.diagonal
+    }
     /// Zeroed value array for this pattern.
     pub fn zero_values(&self) -> Vec<f64> {
         vec![0.0; self.nnz()]
