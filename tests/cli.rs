@@ -696,6 +696,64 @@ fn bad_3d_cases_exit_2_naming_the_key() {
     assert_eq!(code, 0, "{err}");
 }
 
+/// `[solver] projection_solver` and the CG keys: an unknown solver, tolerances out of range,
+/// CG keys without the CG, and keys the CG would ignore all exit 2 naming the key.
+#[test]
+fn projection_solver_keys_exit_2_naming_the_key() {
+    let dir = temp_dir("projection_solver");
+    let with = |file: &str, text: &str, sets: &[&str]| {
+        let extra: Vec<&str> = sets.iter().flat_map(|s| ["--set", *s]).collect();
+        check_text(&dir, file, text, &extra)
+    };
+    // (the 3D pulse reuses its projection factorisation, which the CG refuses)
+    let cg = "solver.projection_solver=\"cg\"";
+    let no_reuse = "solver.reuse_projection_factorisation=false";
+    let cases: [(&str, &str, Vec<&str>); 2] = [
+        ("pulse.toml", PULSE, vec![cg]),
+        ("pulse_3d.toml", PULSE_3D, vec![cg, no_reuse]),
+    ];
+    for (file, text, base) in &cases {
+        let plus = |set: &'static str| [&base[..], &[set]].concat();
+        let (code, err) = with(file, text, base);
+        assert_eq!(code, 0, "{file}: {err}");
+        let (code, err) = with(file, text, &["solver.projection_solver=\"gmres\""]);
+        assert_input_error(code, &err, &["projection_solver", "gmres"]);
+        for (set, key) in [
+            ("solver.cg_rel_tol=1e-8", "solver.cg_rel_tol"),
+            ("solver.cg_max_iterations=20", "solver.cg_max_iterations"),
+        ] {
+            let (code, err) = with(file, text, &[set]);
+            assert_input_error(code, &err, &[key, "projection_solver"]);
+        }
+        for (set, key) in [
+            ("solver.cg_rel_tol=0.0", "solver.cg_rel_tol"),
+            ("solver.cg_rel_tol=1.5", "solver.cg_rel_tol"),
+            ("solver.cg_max_iterations=0", "solver.cg_max_iterations"),
+            (
+                "solver.reuse_projection_factorisation=true",
+                "solver.reuse_projection_factorisation",
+            ),
+        ] {
+            let (code, err) = with(file, text, &plus(set));
+            assert_input_error(code, &err, &[key]);
+        }
+        let (code, err) = with(file, text, &plus("solver.cg_rel_tol=1e-10"));
+        assert_eq!(code, 0, "{file}: {err}");
+    }
+    if cfg!(feature = "petsc") {
+        let (code, err) = with(
+            "pulse.toml",
+            PULSE,
+            &[
+                cg,
+                "solver.backend=\"petsc\"",
+                "solver.petsc_options.density=\"-ksp_type cg\"",
+            ],
+        );
+        assert_input_error(code, &err, &["solver.petsc_options.density", "cg"]);
+    }
+}
+
 /// `[solver] backend` and `petsc_options`: options strings without the PETSc back-end, PETSc
 /// in a build without it, and faer's reuse keys with PETSc all exit 2 naming the key.
 #[test]

@@ -728,6 +728,55 @@ pub struct SolverConfig {
     /// only); a system without a string gets the set measured best for it.
     #[serde(default, skip_serializing_if = "PetscOptionsConfig::is_empty")]
     pub petsc_options: PetscOptionsConfig,
+    /// Solver of the two projections' facet systems: `"backend"` (default: `backend`'s) or
+    /// `"cg"`: pmflow's conjugate gradients with the cell-wise low-rank
+    /// (Sherman–Morrison–Woodbury) preconditioner, with either back-end
+    /// (docs/design.md#linear-solver-back-ends). (Not written when `"backend"`.)
+    #[serde(default, skip_serializing_if = "ProjectionSolver::is_backend")]
+    pub projection_solver: ProjectionSolver,
+    /// `projection_solver = "cg"`: relative residual at which CG stops (default 1e-12).
+    #[serde(
+        default = "default_cg_rel_tol",
+        skip_serializing_if = "is_default_cg_rel_tol"
+    )]
+    pub cg_rel_tol: f64,
+    /// `projection_solver = "cg"`: iterations before a projection solve fails (default 500).
+    #[serde(
+        default = "default_cg_max_iterations",
+        skip_serializing_if = "is_default_cg_max_iterations"
+    )]
+    pub cg_max_iterations: usize,
+}
+
+/// `solver.projection_solver`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProjectionSolver {
+    /// The back-end's solver (`solver.backend`).
+    #[default]
+    Backend,
+    /// pmflow's CG with the cell-wise low-rank preconditioner.
+    Cg,
+}
+
+impl ProjectionSolver {
+    /// The default.
+    pub fn is_backend(&self) -> bool {
+        *self == ProjectionSolver::Backend
+    }
+}
+
+fn default_cg_rel_tol() -> f64 {
+    1e-12
+}
+fn is_default_cg_rel_tol(v: &f64) -> bool {
+    *v == default_cg_rel_tol()
+}
+fn default_cg_max_iterations() -> usize {
+    500
+}
+fn is_default_cg_max_iterations(v: &usize) -> bool {
+    *v == default_cg_max_iterations()
 }
 
 /// `solver.backend`.
@@ -801,6 +850,12 @@ impl SolverConfig {
     /// options string (or the set measured best, [`crate::linalg::petsc_direct_options`]).
     pub fn backend_for(&self, system: GlobalSystem, dimension: usize) -> crate::linalg::Backend {
         use crate::linalg::{petsc_direct_options, Backend};
+        if self.projection_solver == ProjectionSolver::Cg && system != GlobalSystem::Stokes {
+            return Backend::LowRankCg {
+                rel_tol: self.cg_rel_tol,
+                max_iterations: self.cg_max_iterations,
+            };
+        }
         match self.backend {
             BackendName::Faer => Backend::Faer,
             BackendName::Petsc => {
@@ -855,6 +910,9 @@ impl Default for SolverConfig {
             ordering: Default::default(),
             backend: BackendName::Faer,
             petsc_options: PetscOptionsConfig::default(),
+            projection_solver: ProjectionSolver::Backend,
+            cg_rel_tol: default_cg_rel_tol(),
+            cg_max_iterations: default_cg_max_iterations(),
         }
     }
 }

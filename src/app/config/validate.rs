@@ -710,12 +710,63 @@ impl SolverConfig {
         Ok(())
     }
 
+    /// `projection_solver = "cg"`: tolerances in range, and no key that would be ignored
+    /// (the projections' PETSc options, their faer reuse); the CG keys only with it.
+    fn validate_projection_solver(&self) -> Check {
+        use super::ProjectionSolver;
+        if self.projection_solver == ProjectionSolver::Backend {
+            if self.cg_rel_tol != super::default_cg_rel_tol() {
+                return fail(
+                    "solver.cg_rel_tol",
+                    "applies to projection_solver = \"cg\" only",
+                );
+            }
+            if self.cg_max_iterations != super::default_cg_max_iterations() {
+                return fail(
+                    "solver.cg_max_iterations",
+                    "applies to projection_solver = \"cg\" only",
+                );
+            }
+            return Ok(());
+        }
+        if !(self.cg_rel_tol > 0.0 && self.cg_rel_tol < 1.0) {
+            return fail(
+                "solver.cg_rel_tol",
+                format!("must be in (0, 1), got {}", self.cg_rel_tol),
+            );
+        }
+        if self.cg_max_iterations == 0 {
+            return fail("solver.cg_max_iterations", "must be >= 1");
+        }
+        if self.reuse_projection_factorisation {
+            return fail(
+                "solver.reuse_projection_factorisation",
+                "reuses faer factorisations and does not apply to projection_solver = \"cg\"",
+            );
+        }
+        let o = &self.petsc_options;
+        for (given, key) in [
+            (o.density.is_some(), "solver.petsc_options.density"),
+            (o.momentum.is_some(), "solver.petsc_options.momentum"),
+        ] {
+            if given {
+                return fail(
+                    key,
+                    "is not used with projection_solver = \"cg\" (the projections are solved \
+                     by pmflow's CG, not PETSc)",
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// `backend = "petsc"` needs a build with PETSc, takes no faer reuse, and every options
     /// string must be accepted (and read) by PETSc on a small system of its kind; options
     /// strings without `backend = "petsc"` are refused (they would be ignored).
     pub(crate) fn validate_backend(&self) -> Check {
         use super::{BackendName, GlobalSystem};
         let o = &self.petsc_options;
+        self.validate_projection_solver()?;
         if self.backend == BackendName::Faer {
             if !o.is_empty() {
                 return fail(

@@ -32,9 +32,12 @@ impl<const D: usize, C: LagrangeCell<D>> PdeProjection<D, C> {
         let (t_factor, t_solve) = match self.reuse {
             None => {
                 let t1 = Instant::now();
-                self.solver
-                    .factor(&self.values)
-                    .map_err(|e| ProjectionError::Solver(e.to_string()))?;
+                // the cell matrices describe the matrix only without constraints
+                let factored = match input.dirichlet {
+                    None => self.solver.factor_cells(&self.values, &self.condensed),
+                    Some(_) => self.solver.factor(&self.values),
+                };
+                factored.map_err(|e| ProjectionError::Solver(e.to_string()))?;
                 let t_factor = t1.elapsed().as_secs_f64();
                 let t2 = Instant::now();
                 self.solver
