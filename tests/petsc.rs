@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{pmflow, temp_dir};
+use common::{column, pmflow, temp_dir};
 use pmflow::app::config::BackendName;
 use pmflow::app::{load_case, scalar};
 use pmflow::linalg::{Backend, PETSC_AMG_OPTIONS, PETSC_DIRECT_OPTIONS, PETSC_FIELDSPLIT_OPTIONS};
@@ -183,15 +183,6 @@ fn stokes_manufactured_solutions_reproduce_faer() {
 /// The iterative option sets of the coarse Rayleigh–Taylor check (docs/design.md).
 const MOMENTUM_ITERATIVE: &str = "-ksp_type cg -ksp_rtol 1e-12 -pc_type gamg \
     -pc_gamg_agg_nsmooths 0 -mg_levels_ksp_type richardson -mg_levels_pc_type sor";
-
-fn column(csv: &str, name: &str) -> Vec<f64> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let at = header.iter().position(|h| *h == name).unwrap();
-    lines
-        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
-        .collect()
-}
 
 /// The coarse Rayleigh–Taylor case (on 8 × 32 cells, 100 steps) with every system iterative: the mass drift
 /// stays at round-off, `∇·u` ≤ 1e-10, and bubble and spike agree with faer's to 1e-6.

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{pmflow, temp_dir};
+use common::{column, pmflow, temp_dir};
 use pmflow::app::config::ProjectionSolver;
 use pmflow::app::{load_case, scalar};
 use std::path::Path;
@@ -58,15 +58,6 @@ fn table_1_with_the_projection_cg_reproduces_faer() {
             c.global_mass_error
         );
     }
-}
-
-fn column(csv: &str, name: &str) -> Vec<f64> {
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let at = header.iter().position(|h| *h == name).unwrap();
-    lines
-        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
-        .collect()
 }
 
 /// The coarse Rayleigh–Taylor case on 16 × 64 cells for 150 steps with both projections

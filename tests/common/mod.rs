@@ -73,3 +73,13 @@ pub fn rows_without_wall(dir: &std::path::Path) -> Vec<String> {
         })
         .collect()
 }
+
+/// The values of column `name` of a CSV text (e.g. `diagnostics.csv`).
+pub fn column(csv: &str, name: &str) -> Vec<f64> {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let at = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(at).unwrap().parse().unwrap())
+        .collect()
+}

@@ -715,17 +715,19 @@ impl SolverConfig {
     fn validate_projection_solver(&self) -> Check {
         use super::ProjectionSolver;
         if self.projection_solver == ProjectionSolver::Backend {
-            if self.cg_rel_tol != super::default_cg_rel_tol() {
-                return fail(
+            for (set, key) in [
+                (
+                    self.cg_rel_tol != super::default_cg_rel_tol(),
                     "solver.cg_rel_tol",
-                    "applies to projection_solver = \"cg\" only",
-                );
-            }
-            if self.cg_max_iterations != super::default_cg_max_iterations() {
-                return fail(
+                ),
+                (
+                    self.cg_max_iterations != super::default_cg_max_iterations(),
                     "solver.cg_max_iterations",
-                    "applies to projection_solver = \"cg\" only",
-                );
+                ),
+            ] {
+                if set {
+                    return fail(key, "applies to projection_solver = \"cg\" only");
+                }
             }
             return Ok(());
         }
