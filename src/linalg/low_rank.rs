@@ -1,6 +1,6 @@
 //! Conjugate gradients for a facet system assembled from cell matrices, preconditioned by the
 //! exact inverse (Sherman–Morrison–Woodbury) of "diagonal + one direction per cell"
-//! (docs/design.md#linear-solver-back-ends).
+//! (docs/design.md#projection-cg).
 //!
 //! A projection's condensed cell matrix is a β-scale facet-mass-like part plus, through the
 //! cell's constant multiplier, one dominant direction (the cell's net flux). Each cell matrix
@@ -63,7 +63,7 @@ impl LowRankCg {
         let nc = plan.num_cells();
         let m = plan.local_dim();
         let nd = plan.num_dofs();
-        let cell_dofs: Vec<u32> = (0..nc).flat_map(|c| plan.cell_dofs(c).to_vec()).collect();
+        let cell_dofs = plan.all_cell_dofs().to_vec();
         // dof -> (cell, local index) of the cells holding it
         let mut owners: Vec<Vec<(u32, u16)>> = vec![Vec::new(); nd];
         for c in 0..nc {
@@ -269,37 +269,53 @@ impl LowRankCg {
         }
     }
 
-    /// `y = A x` for `ncols` vectors stored one after another, the matrix read once (rayon over
-    /// rows; each row summed in order, so the result is deterministic).
+    /// `y = A x` for `ncols` vectors stored one after another, the matrix read once for up to
+    /// three of them (rayon over rows; each row summed in order, so the result is
+    /// deterministic).
     fn apply(&self, x: &[f64], y: &mut [f64], ncols: usize) {
         let (cp, ri, v) = (&self.col_ptr, &self.row_idx, &self.values);
         let n = self.diagonal.len();
-        let mut rows: Vec<&mut [f64]> = y.chunks_exact_mut(n).take(ncols).collect();
-        match ncols {
-            1 => rows[0].par_iter_mut().enumerate().for_each(|(i, yi)| {
-                let mut s = 0.0;
-                for k in cp[i]..cp[i + 1] {
-                    s += v[k] * x[ri[k]];
-                }
-                *yi = s;
-            }),
-            _ => {
-                // row-interleaved products, then spread into the columns
-                let mut out = vec![0.0; n * ncols];
-                out.par_chunks_mut(ncols).enumerate().for_each(|(i, o)| {
-                    for k in cp[i]..cp[i + 1] {
-                        let j = ri[k];
-                        for (c, oc) in o.iter_mut().enumerate() {
-                            *oc += v[k] * x[c * n + j];
-                        }
-                    }
-                });
-                for (c, col) in rows.iter_mut().enumerate() {
-                    col.par_iter_mut()
-                        .enumerate()
-                        .for_each(|(i, yi)| *yi = out[i * ncols + c]);
+        // row i of the columns c0..c0 + width
+        let rows = |i: usize, c0: usize, out: &mut [f64]| {
+            for k in cp[i]..cp[i + 1] {
+                for (c, o) in out.iter_mut().enumerate() {
+                    *o += v[k] * x[(c0 + c) * n + ri[k]];
                 }
             }
+        };
+        let mut c0 = 0;
+        for group in y[..n * ncols].chunks_mut(3 * n) {
+            match group.len() / n {
+                1 => group.par_iter_mut().enumerate().for_each(|(i, y0)| {
+                    let mut o = [0.0];
+                    rows(i, c0, &mut o);
+                    *y0 = o[0];
+                }),
+                2 => {
+                    let (a, b) = group.split_at_mut(n);
+                    a.par_iter_mut()
+                        .zip(b.par_iter_mut())
+                        .enumerate()
+                        .for_each(|(i, (y0, y1))| {
+                            let mut o = [0.0; 2];
+                            rows(i, c0, &mut o);
+                            (*y0, *y1) = (o[0], o[1]);
+                        });
+                }
+                _ => {
+                    let (a, bc) = group.split_at_mut(n);
+                    let (b, c) = bc.split_at_mut(n);
+                    a.par_iter_mut()
+                        .zip(b.par_iter_mut().zip(c.par_iter_mut()))
+                        .enumerate()
+                        .for_each(|(i, (y0, (y1, y2)))| {
+                            let mut o = [0.0; 3];
+                            rows(i, c0, &mut o);
+                            (*y0, *y1, *y2) = (o[0], o[1], o[2]);
+                        });
+                }
+            }
+            c0 += 3;
         }
     }
 
@@ -322,28 +338,16 @@ impl LowRankCg {
         let b = rhs[..n * ncols].to_vec();
         rhs[..n * ncols].iter_mut().for_each(|x| *x = 0.0);
         self.last_iterations = self.cg(&b, &mut rhs[..n * ncols], ncols)?;
-        if ncols > 1 {
-            for c in 0..ncols {
-                let (bc, xc) = (&b[c * n..(c + 1) * n], &mut rhs[c * n..(c + 1) * n]);
-                let mut best = f64::INFINITY;
-                loop {
-                    let now = self.true_residual(bc, xc);
-                    if now <= self.rel_tol || now >= 0.5 * best {
-                        break;
-                    }
-                    best = now;
-                    self.last_iterations += self.cg(bc, xc, 1)?;
-                }
-            }
-        } else {
+        for c in 0..ncols {
+            let (bc, xc) = (&b[c * n..(c + 1) * n], &mut rhs[c * n..(c + 1) * n]);
             let mut best = f64::INFINITY;
             loop {
-                let now = self.true_residual(&b, rhs);
+                let now = self.true_residual(bc, xc);
                 if now <= self.rel_tol || now >= 0.5 * best {
                     break;
                 }
                 best = now;
-                self.last_iterations += self.cg(&b, rhs, 1)?;
+                self.last_iterations += self.cg(bc, xc, 1)?;
             }
         }
         Ok(())
@@ -400,7 +404,7 @@ impl LowRankCg {
         while active.iter().any(|&a| a) {
             if steps == self.max_iterations {
                 let c = active.iter().position(|&a| a).unwrap_or(0);
-                return Err(LinalgError::Factorization(format!(
+                return Err(LinalgError::Krylov(format!(
                     "low-rank CG did not converge: relative residual {:.1e} after {} \
                      iterations (solver.cg_max_iterations)",
                     norm_of(&r, c),
@@ -424,7 +428,7 @@ impl LowRankCg {
                     });
                 let res = norm_of(&r, c);
                 if !res.is_finite() {
-                    return Err(LinalgError::Factorization(format!(
+                    return Err(LinalgError::Krylov(format!(
                         "low-rank CG broke down after {steps} iterations (a residual of {res}): \
                          the matrix is not SPD"
                     )));
@@ -504,31 +508,35 @@ mod tests {
             let n = plan.num_dofs();
             let mut cg = LowRankCg::new(&plan, 1e-12, 200).unwrap();
             cg.factor(&values, &cells).unwrap();
-            let b: Vec<f64> = (0..2 * n)
-                .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1)
+            // 1, 2, 3 and 4 columns at once (the matrix pass takes up to three together): each
+            // column solves its own system (its own backward error)
+            let b: Vec<f64> = (0..4 * n)
+                .map(|i| ((i * 37 % 11) as f64 - 5.0) * 0.1 + (i / n) as f64 * 0.01)
                 .collect();
-            let mut x = b.clone();
-            cg.solve(&mut x, 2).unwrap();
-            // the true residual of both columns against the assembled matrix
-            let (cp, ri) = plan.pattern();
-            for c in 0..2 {
-                let (xc, bc) = (&x[c * n..(c + 1) * n], &b[c * n..(c + 1) * n]);
-                let mut r2 = 0.0;
-                for i in 0..n {
-                    let ax: f64 = (cp[i]..cp[i + 1]).map(|k| values[k] * xc[ri[k]]).sum();
-                    r2 += (bc[i] - ax).powi(2);
+            for ncols in 1..=4 {
+                let mut x = b[..ncols * n].to_vec();
+                cg.solve(&mut x, ncols).unwrap();
+                // one rank-one term per cell: the preconditioner is nearly exact
+                assert!(
+                    cg.last_iterations <= ncols * 30,
+                    "eps {eps}: {} iterations for {ncols} columns",
+                    cg.last_iterations
+                );
+                let (cp, ri) = plan.pattern();
+                for c in 0..ncols {
+                    let (xc, bc) = (&x[c * n..(c + 1) * n], &b[c * n..(c + 1) * n]);
+                    let mut r2 = 0.0;
+                    for i in 0..n {
+                        let ax: f64 = (cp[i]..cp[i + 1]).map(|k| values[k] * xc[ri[k]]).sum();
+                        r2 += (bc[i] - ax).powi(2);
+                    }
+                    // normwise backward error ‖b − A x‖ / (‖A‖_F ‖x‖ + ‖b‖), a direct solve's
+                    // ~1e-16
+                    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+                    let eta = r2.sqrt() / (norm(&values) * norm(xc) + norm(bc));
+                    assert!(eta < 1e-14, "eps {eps}, column {c}: backward error {eta:e}");
                 }
-                // normwise backward error ‖b − A x‖ / (‖A‖_F ‖x‖ + ‖b‖), a direct solve's ~1e-16
-                let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
-                let eta = r2.sqrt() / (norm(&values) * norm(xc) + norm(bc));
-                assert!(eta < 1e-14, "eps {eps}: backward error {eta:e}");
             }
-            // one rank-one term per cell: the preconditioner is nearly exact
-            assert!(
-                cg.last_iterations <= 2 * 30,
-                "eps {eps}: {} iterations",
-                cg.last_iterations
-            );
         }
     }
 

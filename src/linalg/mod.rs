@@ -36,6 +36,9 @@ pub enum LinalgError {
     /// The sparse factorisation failed.
     #[error("sparse factorisation failed: {0}")]
     Factorization(String),
+    /// pmflow's own Krylov solve did not converge or broke down.
+    #[error("{0}")]
+    Krylov(String),
     /// PETSc reported an error, a Krylov solve did not converge, or PETSc is not built in.
     #[error("PETSc: {0}")]
     Petsc(String),
