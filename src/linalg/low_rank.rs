@@ -38,8 +38,6 @@ pub(crate) struct LowRankCg {
     /// For each pair, its shared dofs as (local index in the first cell, in the second, dof).
     shared_ptr: Vec<usize>,
     shared: Vec<(u16, u16, u32)>,
-    /// Positions in `pair_values` of `S_KL` and `S_LK` of each pair.
-    pair_positions: Vec<(usize, usize)>,
     s_solver: SymmetricSolver,
     /// Stop when `‖b − A x‖ ≤ rel_tol ‖b‖` (the recursive residual).
     rel_tol: f64,
@@ -110,18 +108,6 @@ impl LowRankCg {
             )));
         }
         let pairs = ScatterPlan::build(nc, 2, &pair_cells);
-        let (pc, pr) = pairs.pattern();
-        let find = |row: usize, col: usize| {
-            let s = &pr[pc[col]..pc[col + 1]];
-            pc[col] + s.binary_search(&row).expect("pair in pattern")
-        };
-        let pair_positions = pair_cells
-            .chunks_exact(2)
-            .map(|p| {
-                let (k, l) = (p[0] as usize, p[1] as usize);
-                (find(k, l), find(l, k))
-            })
-            .collect();
         let s_solver = SymmetricSolver::analyse_with::<1>(
             &pairs,
             Factorization::Cholesky,
@@ -149,7 +135,6 @@ impl LowRankCg {
             pairs,
             shared_ptr,
             shared,
-            pair_positions,
             s_solver,
             rel_tol,
             max_iterations,
@@ -212,16 +197,17 @@ impl LowRankCg {
                 .sum();
             self.pair_values[diag[c]] += 1.0 + s;
         }
-        let pair_cells = self.pairs.all_cell_dofs();
-        for (p, &(kl, lk)) in self.pair_positions.iter().enumerate() {
-            let (k, l) = (pair_cells[2 * p] as usize, pair_cells[2 * p + 1] as usize);
+        for p in 0..self.pairs.num_cells() {
+            let pair = self.pairs.cell_dofs(p);
+            let (k, l) = (pair[0] as usize, pair[1] as usize);
             let mut s = 0.0;
             for &(i, j, d) in &self.shared[self.shared_ptr[p]..self.shared_ptr[p + 1]] {
                 s += self.directions[k * m + i as usize] * self.directions[l * m + j as usize]
                     / self.diagonal[d as usize];
             }
-            self.pair_values[kl] += s;
-            self.pair_values[lk] += s;
+            // the pair's off-diagonal entries S_KL = S_LK
+            self.pairs
+                .add_cell_matrix(p, &[0.0, s, s, 0.0], None, &mut self.pair_values);
         }
         self.s_solver.factor(&self.pair_values)?;
         self.factored = true;
